@@ -1,0 +1,215 @@
+"""The ``strandcap`` command line."""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from strandcap import __version__
+from strandcap.core.errors import CaptureError, StrandcapError
+
+log = logging.getLogger("strandcap.cli")
+
+app = typer.Typer(
+    name="strandcap",
+    help="Strand-level facial hair capture: multi-view photographs + head mesh -> groom.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_DEBUG = {"on": False}
+
+
+@app.callback()
+def _main(
+    verbose: Annotated[int, typer.Option("--verbose", "-v", count=True, help="More log output.")] = 0,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only warnings and errors.")] = False,
+    debug: Annotated[bool, typer.Option(help="Show tracebacks of unexpected errors.")] = False,
+):
+    from strandcap.logging_utils import setup_logging
+
+    _DEBUG["on"] = debug
+    setup_logging(verbose, quiet)
+
+
+@app.command()
+def version():
+    """Print strandcap's version."""
+    typer.echo(f"strandcap {__version__}")
+
+
+def _kind_of(path: Path) -> str:
+    """Guess what a file holds: strands, gaussians or mesh (PLY needs a look at its header)."""
+    ext = path.suffix.lower()
+    if ext == ".ply" and path.is_file():
+        head = path.open("rb").read(4096).split(b"end_header")[0]
+        if b"element edge" in head:
+            return "strands"
+        if b"f_dc_0" in head or b"rot_0" in head:
+            return "gaussians"
+        return "mesh" if b"element face" in head else "strands"
+    if ext == ".npz" and path.is_file():
+        import numpy as np
+
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                tag = str(z["format"]) if "format" in z.files else ""
+        except Exception:  # noqa: BLE001 - the reader reports the real problem
+            tag = ""
+        return "gaussians" if tag.startswith("strandcap.gaussians") else "strands"
+    return "strands"
+
+
+def _with_unit(fn, unit):
+    if unit is None:
+        return {}
+    return {"unit_mm": unit} if "unit_mm" in inspect.signature(fn).parameters else {}
+
+
+@app.command()
+def convert(
+    src: Annotated[Path, typer.Argument(help="Input strand (or 3DGS .ply/.npz) file.")],
+    dst: Annotated[Path, typer.Argument(help="Output file; format chosen by extension.")],
+    in_unit: Annotated[
+        str | None, typer.Option(help="Input unit for unitless formats (mm per unit or m/cm/mm).")
+    ] = None,
+    out_unit: Annotated[str | None, typer.Option(help="Output unit for unitless formats.")] = None,
+    mesh: Annotated[Path | None, typer.Option(help="Head mesh to embed (USD output).")] = None,
+    mesh_unit: Annotated[str, typer.Option(help="Unit of --mesh.")] = "mm",
+    overwrite: Annotated[bool, typer.Option(help="Replace DST if it exists.")] = False,
+):
+    """Convert strands between .npz .usd/.usda/.usdc .hair .data .ply .obj (or Gaussians
+    between 3DGS .ply and .npz)."""
+    from strandcap.core.conventions import parse_unit_mm
+    from strandcap.io import registry
+
+    def run():
+        if dst.exists() and not overwrite:
+            raise StrandcapError(f"{dst}: already exists (pass --overwrite to replace it)")
+        kind = _kind_of(src)
+        rfmt = registry.format_for(src, kind, "read")
+        wfmt = registry.format_for(dst, kind, "write")
+        iu = parse_unit_mm(in_unit) if in_unit else None
+        ou = parse_unit_mm(out_unit) if out_unit else None
+        obj = registry.guarded_read(src, rfmt.reader, **_with_unit(rfmt.reader, iu))
+        opts = _with_unit(wfmt.writer, ou)
+        if mesh is not None:
+            if "mesh" not in inspect.signature(wfmt.writer).parameters:
+                raise StrandcapError(f"{dst}: format {wfmt.name} cannot hold a head mesh")
+            opts["mesh"] = registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))
+        t = time.perf_counter()
+        wfmt.writer(obj, dst, **opts)
+        log.info("wrote %s (%s) in %.2f s", dst, obj, time.perf_counter() - t)
+
+    _guard(run)
+
+
+@app.command()
+def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file or capture folder.")]):
+    """Describe a strand/Gaussian/mesh file or a capture folder."""
+    import numpy as np
+
+    from strandcap.io import load_capture, registry
+
+    def run():
+        if path.is_dir() or path.name.endswith(".json"):
+            cap = load_capture(path)
+            typer.echo(
+                f"capture {path}: {len(cap)} views, regions {', '.join(cap.regions) or '-'}, "
+                f"{cap.mesh}, gravity {np.round(cap.gravity, 3).tolist()}"
+            )
+            return
+        kind = _kind_of(path)
+        if path.suffix.lower() == ".obj" and b"\nf " in path.read_bytes()[: 1 << 20]:
+            kind = "mesh"
+        obj = registry.read(kind, path)
+        typer.echo(f"{path}: {obj}")
+        if kind == "strands" and obj.n_strands:
+            L = obj.arc_lengths()
+            typer.echo(
+                f"  length mm: min {L.min():.3g}  median {np.median(L):.3g}  max {L.max():.3g}"
+                f"; points per strand: median {int(np.median(obj.counts))}"
+            )
+
+    _guard(run)
+
+
+@app.command()
+def formats():
+    """List the file formats strandcap reads and writes."""
+    from strandcap.io import formats as all_formats
+
+    for f in all_formats():
+        rw = ("r" if f.reader else "-") + ("w" if f.writer else "-")
+        typer.echo(f"{f.kind:10s} {rw}  {' '.join(f.extensions):22s} {f.description}")
+
+
+@app.command()
+def validate(
+    capture: Annotated[
+        Path, typer.Argument(help="Capture folder (capture.json, transforms.json or COLMAP).")
+    ],
+    unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
+    mesh: Annotated[Path | None, typer.Option(help="Head mesh, if not in the capture.")] = None,
+    region: Annotated[list[str] | None, typer.Option(help="Region(s) whose mattes to check.")] = None,
+):
+    """Check a capture folder and report every problem found (exit 1 if any)."""
+    from strandcap.io import CaptureOptions, validate_capture
+
+    def run():
+        opts = CaptureOptions(
+            unit_mm=unit_mm, mesh=str(mesh) if mesh else None, regions=tuple(region) if region else None
+        )
+        problems, warnings = validate_capture(capture, opts)
+        for w in warnings:
+            log.warning(w)
+        if problems:
+            raise CaptureError(problems) if len(problems) == 1 else _Many(problems)
+        typer.echo(f"{capture}: OK")
+
+    _guard(run)
+
+
+class _Many(StrandcapError):
+    def __init__(self, problems):
+        self.problems = problems
+        super().__init__(f"{len(problems)} problems found")
+
+
+def _guard(fn) -> None:
+    """Run a command body; bad input becomes one sentence on stderr and exit code 1."""
+    try:
+        fn()
+    except _Many as exc:
+        for p in exc.problems:
+            typer.echo(f"error: {p}", err=True)
+        typer.echo(f"{len(exc.problems)} problems found.", err=True)
+        raise typer.Exit(1) from None
+    except StrandcapError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        raise typer.Exit(130) from None
+    except Exception as exc:
+        if _DEBUG["on"]:
+            raise
+        typer.echo(
+            f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for details)", err=True
+        )
+        raise typer.Exit(2) from None
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
