@@ -30,7 +30,7 @@ def _load(path, tag: str, required: tuple[str, ...]):
         data = {k: z[k] for k in z.files}
     if "format" not in data or str(data["format"]) != tag:
         found = str(data.get("format", "no format tag"))
-        raise FormatError(path, f"is not a strandcap {tag.split('/')[0]} file ({found})")
+        raise FormatError(path, f"is not a strandcap {tag.split('/')[0].split('.')[-1]} file ({found})")
     missing = [k for k in required if k not in data]
     if missing:
         raise FormatError(path, f"lacks the array(s) {', '.join(missing)}")

@@ -89,7 +89,7 @@ def write_usd(
         if strands.colors is not None:
             pv = curves.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
             pv.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(strands.colors, np.float32)))
-        curves.GetPrim().SetCustomDataByKey("hair_regions", list(HAIR_REGIONS))
+        curves.GetPrim().SetCustomDataByKey("hair_regions", Vt.StringArray(list(HAIR_REGIONS)))
         if mesh is not None:
             _define_mesh(stage, mesh, Sdf, UsdGeom, Vt)
         layer.Save()

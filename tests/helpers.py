@@ -1,0 +1,148 @@
+"""Small scenes with closed-form answers, shared by the tests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from strandcap.core import Cameras, HeadMesh, Strands
+from strandcap.io import write_image, write_mesh
+
+
+def random_strands(n: int = 20, seed: int = 0, attributes: bool = True) -> Strands:
+    """Strands of 2-12 points with every attribute set."""
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(2, 13, n)
+    polys = [np.cumsum(rng.normal(0, 0.3, (c, 3)), 0) + rng.normal(0, 20, 3) for c in counts]
+    if not attributes:
+        return Strands.from_list(polys)
+    p = int(counts.sum())
+    return Strands.from_list(
+        polys,
+        root_uv=rng.random((n, 2)),
+        root_face=rng.integers(0, 1000, n),
+        root_bary=rng.dirichlet([1, 1, 1], n),
+        region=rng.integers(0, 6, n),
+        grounded=rng.random(n) > 0.5,
+        widths=rng.uniform(0.02, 0.1, p),
+        colors=rng.random((p, 3)),
+    )
+
+
+def uv_sphere(radius: float = 100.0, n_lat: int = 24, n_lon: int = 48) -> HeadMesh:
+    """A closed UV sphere (equirectangular UVs with a seam), faces CCW seen from outside."""
+    lat = np.linspace(0, np.pi, n_lat + 1)
+    lon = np.linspace(0, 2 * np.pi, n_lon + 1)
+    # vertices: poles once, ring vertices once (seam shared); UVs: full grid (seam duplicated)
+    verts = [[0, radius, 0]]
+    for i in range(1, n_lat):
+        for j in range(n_lon):
+            t, p = lat[i], lon[j]
+            verts.append(
+                [radius * np.sin(t) * np.cos(p), radius * np.cos(t), -radius * np.sin(t) * np.sin(p)]
+            )
+    verts.append([0, -radius, 0])
+    verts = np.array(verts)
+    uu, vv = np.meshgrid(lon / (2 * np.pi), 1 - lat / np.pi)
+    uvs = np.stack([uu.ravel(), vv.ravel()], 1)  # index = i * (n_lon + 1) + j
+
+    def vid(i, j):
+        if i == 0:
+            return 0
+        if i == n_lat:
+            return len(verts) - 1
+        return 1 + (i - 1) * n_lon + (j % n_lon)
+
+    def tid(i, j):
+        return i * (n_lon + 1) + j
+
+    faces, fuv = [], []
+    for i in range(n_lat):
+        for j in range(n_lon):
+            a, b, c, d = (i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)
+            for tri in ((a, b, c), (a, c, d)):
+                ids = [vid(*x) for x in tri]
+                if len(set(ids)) == 3:
+                    faces.append(ids)
+                    fuv.append([tid(*x) for x in tri])
+    faces = np.array(faces)
+    mesh = HeadMesh(verts, faces, uvs, np.array(fuv))
+    # make faces CCW from outside
+    fn = mesh.face_normals()
+    centers = mesh.triangles().mean(1)
+    flip = np.sum(fn * centers, 1) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    fuv = np.array(fuv)
+    fuv[flip] = fuv[flip][:, ::-1]
+    return HeadMesh(verts, faces, uvs, fuv)
+
+
+def look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
+    """OpenCV world-to-camera matrix looking from ``eye`` at ``target`` (image y down)."""
+    eye, target, up = (np.asarray(x, np.float64) for x in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)  # right = forward x up for y-down images
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    r = np.stack([x, y, z])
+    vm = np.eye(4)
+    vm[:3, :3] = r
+    vm[:3, 3] = -r @ eye
+    return vm
+
+
+def ring_cameras(n: int = 4, distance: float = 400.0, size=(64, 48), f: float = 80.0) -> Cameras:
+    w, h = size
+    vms, Ks = [], []
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        vms.append(look_at([distance * np.sin(a), 20.0, distance * np.cos(a)], [0, 0, 0]))
+        Ks.append([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]])
+    return Cameras(np.array(vms), np.array(Ks), [w] * n, [h] * n)
+
+
+def write_native_capture(
+    folder: Path, n_views: int = 4, size=(64, 48), region: str = "eyebrow", unit_mm: float = 1.0
+) -> Cameras:
+    """A small valid native capture folder: sphere head, ring cameras, disc mattes."""
+    folder.mkdir(parents=True, exist_ok=True)
+    cams = ring_cameras(n_views, size=size)
+    mesh = uv_sphere()
+    write_mesh(mesh.scaled(1.0 / unit_mm), folder / "head.obj")
+    (folder / "images").mkdir(exist_ok=True)
+    (folder / "mattes" / region).mkdir(parents=True, exist_ok=True)
+    views = []
+    rng = np.random.default_rng(0)
+    w, h = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    for i in range(n_views):
+        img = rng.random((h, w, 3))
+        matte = (((xx - w / 2) ** 2 + (yy - h / 2) ** 2) < (h / 4) ** 2).astype(float)
+        write_image(folder / "images" / f"cam{i:02d}.png", img)
+        write_image(folder / "mattes" / region / f"cam{i:02d}.png", matte)
+        vm = cams.viewmats[i].copy()
+        vm[:3, 3] /= unit_mm
+        views.append(
+            {
+                "name": f"cam{i:02d}",
+                "image": f"images/cam{i:02d}.png",
+                "K": cams.Ks[i].tolist(),
+                "viewmat": vm.tolist(),
+                "width": w,
+                "height": h,
+            }
+        )
+    meta = {
+        "format": "strandcap-capture",
+        "version": 1,
+        "unit_mm": unit_mm,
+        "gravity": [0, -1, 0],
+        "regions": [region],
+        "mesh": "head.obj",
+        "views": views,
+    }
+    (folder / "capture.json").write_text(json.dumps(meta, indent=1))
+    return cams
