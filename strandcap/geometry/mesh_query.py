@@ -148,10 +148,67 @@ class MeshQuery:
         return np.stack([self.depth_map(cameras, i) for i in range(len(cameras))])
 
 
-def closest_points_reference(mesh: HeadMesh, points: np.ndarray):
-    """Plain (slow) closest point by trimesh, for tests: ``(points (N, 3), faces (N,))``."""
-    import trimesh
+def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Exact closest point of ``p (..., 3)`` on triangles ``a, b, c (..., 3)`` (float64).
 
-    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    cp, _, face = trimesh.proximity.closest_point(tm, np.asarray(points, np.float64))
-    return cp, face
+    Ericson, Real-Time Collision Detection, 5.1.5: returns ``bary (..., 3)`` of the closest
+    point. The plain reference the engine is tested against.
+    """
+    ab, ac, ap = b - a, c - a, p - a
+    bp, cp = p - b, p - c
+    dot = lambda x, y: np.sum(x * y, axis=-1)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v_ab = d1 / (d1 - d3)
+        w_ac = d2 / (d2 - d6)
+        w_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        denom = 1.0 / (va + vb + vc)
+    v_in, w_in = vb * denom, vc * denom
+    one, zero = np.ones_like(d1), np.zeros_like(d1)
+    conds = [
+        (d1 <= 0) & (d2 <= 0),
+        (d3 >= 0) & (d4 <= d3),
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+        (d6 >= 0) & (d5 <= d6),
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+        (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0),
+    ]
+    choices = [
+        np.stack([one, zero, zero], -1),
+        np.stack([zero, one, zero], -1),
+        np.stack([1 - v_ab, v_ab, zero], -1),
+        np.stack([zero, zero, one], -1),
+        np.stack([1 - w_ac, zero, w_ac], -1),
+        np.stack([zero, 1 - w_bc, w_bc], -1),
+    ]
+    default = np.stack([1 - v_in - w_in, v_in, w_in], -1)
+    out = default
+    for cond, choice in zip(conds[::-1], choices[::-1], strict=True):  # first match wins
+        out = np.where(cond[..., None], choice, out)
+    return out
+
+
+def closest_points_reference(mesh: HeadMesh, points: np.ndarray, chunk: int = 64):
+    """Brute-force closest points over all faces (float64), for tests on small meshes.
+
+    Returns ``(points (N, 3), faces (N,), bary (N, 3))``.
+    """
+    tri = mesh.triangles()
+    pts = np.asarray(points, np.float64)
+    out_p, out_f, out_b = [], [], []
+    for s in range(0, len(pts), chunk):
+        p = pts[s : s + chunk, None, :]
+        bary = closest_point_on_triangles(p, tri[None, :, 0], tri[None, :, 1], tri[None, :, 2])
+        cp = np.einsum("nfk,fkd->nfd", bary, tri)
+        d = np.linalg.norm(cp - p, axis=-1)
+        best = np.argmin(d, axis=1)
+        rows = np.arange(len(best))
+        out_p.append(cp[rows, best])
+        out_f.append(best)
+        out_b.append(bary[rows, best])
+    return np.concatenate(out_p), np.concatenate(out_f), np.concatenate(out_b)

@@ -182,10 +182,8 @@ def _read(path: Path, opts: CaptureOptions, report: _Report) -> Capture | None:
     # images and mattes
     views = _read_views(records, regions, root, report)
 
-    if unit_mm is None or g is None or views is None:
-        return None
-    cams = _cameras(records, unit_mm, report)
-    if cams is None:
+    cams = _cameras(records, unit_mm or 1.0, report)
+    if unit_mm is None or g is None or views is None or cams is None:
         return None
     if mesh is not None:
         _check_visibility(cams, mesh, report)

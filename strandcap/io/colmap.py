@@ -181,7 +181,7 @@ def write_colmap_text(folder, records: list[ViewRecord]) -> None:
     folder = Path(folder)
     cams, imgs = ["# strandcap\n"], ["# strandcap\n"]
     for i, r in enumerate(records, 1):
-        fx, fy, cx, cy = r.K[0, 0], r.K[1, 1], r.K[0, 2], r.K[1, 2]
+        fx, fy, cx, cy = (float(x) for x in (r.K[0, 0], r.K[1, 1], r.K[0, 2], r.K[1, 2]))
         if len(r.dist):
             d = list(r.dist) + [0.0] * (4 - len(r.dist))
             cams.append(

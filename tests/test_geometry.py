@@ -1,0 +1,97 @@
+"""Mesh queries with closed-form answers, and agreement with a plain reference."""
+
+import numpy as np
+import pytest
+from helpers import look_at, uv_sphere
+
+from strandcap.core import Cameras, HeadMesh
+from strandcap.geometry import MeshQuery, root_frames
+from strandcap.geometry.mesh_query import closest_points_reference
+
+
+def plane(n=10, size=10.0):
+    """A grid in z = 0 over [0, size]^2 with UV = (x, y) / size, normals +z."""
+    xs = np.linspace(0, size, n + 1)
+    xx, yy = np.meshgrid(xs, xs)
+    v = np.stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)], 1)
+    idx = np.arange(v.shape[0]).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return HeadMesh(v, faces, v[:, :2] / size, faces)
+
+
+def test_closest_point_on_plane_gives_uv_face_bary():
+    mesh = plane()
+    q = MeshQuery(mesh)
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([rng.uniform(0.5, 9.5, (500, 2)), rng.uniform(-3, 3, (500, 1))], 1)
+    r = q.closest(pts)
+    # the engine works in float32: ~1e-3 mm is its accuracy at head scale
+    np.testing.assert_allclose(r.points, np.c_[pts[:, :2], np.zeros(500)], atol=1e-3)
+    np.testing.assert_allclose(r.uv, pts[:, :2] / 10.0, atol=1e-4)
+    np.testing.assert_allclose(r.distance, np.abs(pts[:, 2]), atol=1e-5)
+    np.testing.assert_allclose(r.signed_distance, pts[:, 2], atol=1e-4)
+    np.testing.assert_allclose(mesh.point_at(r.faces, r.bary), r.points, atol=1e-3)
+    np.testing.assert_allclose(r.bary.sum(1), 1.0, atol=1e-6)
+    assert np.all(r.bary >= 0)
+    np.testing.assert_array_equal(q.contains(pts), pts[:, 2] < 0)
+
+
+def test_closest_point_on_sphere_and_agreement_with_reference():
+    mesh = uv_sphere(radius=100.0, n_lat=32, n_lon=64)
+    q = MeshQuery(mesh)
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(300, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = d * rng.uniform(90, 110, (300, 1))
+    r = q.closest(pts)
+    ref_pts, ref_face, ref_bary = closest_points_reference(mesh, pts)
+    np.testing.assert_allclose(r.points, ref_pts, atol=1e-3)
+    np.testing.assert_allclose(r.distance, np.linalg.norm(ref_pts - pts, axis=1), atol=1e-3)
+    # near an edge two faces tie in float32; the point, not the face id, is what must agree
+    np.testing.assert_allclose(mesh.point_at(r.faces, r.bary), r.points, atol=1e-3)
+    assert np.mean(r.faces == ref_face) > 0.9
+    # a polyhedral sphere's surface lies within (1 - cos(half angle)) R of the true sphere
+    np.testing.assert_allclose(np.linalg.norm(r.points, axis=1), 100.0, atol=0.5)
+    inside = np.linalg.norm(pts, axis=1) < np.linalg.norm(r.points, axis=1)
+    np.testing.assert_array_equal(q.contains(pts), inside)
+    np.testing.assert_array_equal(q.contains(pts, method="parity"), inside)
+    # UV is the equirectangular longitude/latitude of the point
+    lat = np.arccos(np.clip(r.points[:, 1] / np.linalg.norm(r.points, axis=1), -1, 1))
+    np.testing.assert_allclose(r.uv[:, 1], 1 - lat / np.pi, atol=0.02)
+    with pytest.raises(ValueError):
+        q.contains(pts, method="magic")
+
+
+def test_depth_map_of_a_plane_and_a_sphere():
+    mesh = plane(4, 200.0).scaled(1.0)
+    shifted = HeadMesh(mesh.vertices - [100, 100, 0], mesh.faces, mesh.uvs, mesh.face_uvs)
+    vm = look_at([0, 0, -50], [0, 0, 0])  # plane 50 mm ahead, fronto-parallel
+    K = np.array([[[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]])
+    cams = Cameras(vm[None], K, [16], [12])
+    depth = MeshQuery(shifted).depth_map(cams, 0)
+    assert depth.shape == (12, 16)
+    np.testing.assert_allclose(depth, 50.0, rtol=1e-5)  # z-depth is constant on a parallel plane
+    sphere = uv_sphere(radius=10.0, n_lat=48, n_lon=96)
+    vm = look_at([0, 0, -100], [0, 0, 0])
+    cams = Cameras(vm[None], np.array([[[400.0, 0, 32], [0, 400.0, 32], [0, 0, 1]]]), [64], [64])
+    d = MeshQuery(sphere).depth_map(cams, 0)
+    assert np.isinf(d[0, 0]) and d[32, 32] == pytest.approx(90.0, abs=0.1)
+    hit = np.isfinite(d)
+    # silhouette radius: tan(asin(10/100)) * 400 px ~= 40.2 px -> everything within 32 px is hit
+    jj, ii = np.mgrid[0:64, 0:64]
+    assert hit[(ii + 0.5 - 32) ** 2 + (jj + 0.5 - 32) ** 2 < 30**2].all()
+
+
+def test_root_frames_are_orthonormal_and_follow_uv():
+    mesh = plane()
+    faces = np.arange(20)
+    bary = np.full((20, 3), 1 / 3)
+    f = root_frames(mesh, faces, bary)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", f, f), np.tile(np.eye(3), (20, 1, 1)), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(f), 1.0, atol=1e-9)
+    np.testing.assert_allclose(f[:, :, 0], np.tile([1, 0, 0], (20, 1)), atol=1e-9)  # +u = +x
+    np.testing.assert_allclose(f[:, :, 2], np.tile([0, 0, 1], (20, 1)), atol=1e-9)  # normal
+    nouv = HeadMesh(mesh.vertices, mesh.faces)
+    g = root_frames(nouv, faces, bary)
+    np.testing.assert_allclose(np.linalg.det(g), 1.0, atol=1e-9)
