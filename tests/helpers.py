@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from strandcap.core import Cameras, HeadMesh, Strands
+from strandcap.core import Cameras, Strands
+from strandcap.geometry.primitives import uv_sphere  # noqa: F401 - re-exported for tests
 from strandcap.io import write_image, write_mesh
 
 
@@ -29,54 +30,6 @@ def random_strands(n: int = 20, seed: int = 0, attributes: bool = True) -> Stran
         widths=rng.uniform(0.02, 0.1, p),
         colors=rng.random((p, 3)),
     )
-
-
-def uv_sphere(radius: float = 100.0, n_lat: int = 24, n_lon: int = 48) -> HeadMesh:
-    """A closed UV sphere (equirectangular UVs with a seam), faces CCW seen from outside."""
-    lat = np.linspace(0, np.pi, n_lat + 1)
-    lon = np.linspace(0, 2 * np.pi, n_lon + 1)
-    # vertices: poles once, ring vertices once (seam shared); UVs: full grid (seam duplicated)
-    verts = [[0, radius, 0]]
-    for i in range(1, n_lat):
-        for j in range(n_lon):
-            t, p = lat[i], lon[j]
-            verts.append(
-                [radius * np.sin(t) * np.cos(p), radius * np.cos(t), -radius * np.sin(t) * np.sin(p)]
-            )
-    verts.append([0, -radius, 0])
-    verts = np.array(verts)
-    uu, vv = np.meshgrid(lon / (2 * np.pi), 1 - lat / np.pi)
-    uvs = np.stack([uu.ravel(), vv.ravel()], 1)  # index = i * (n_lon + 1) + j
-
-    def vid(i, j):
-        if i == 0:
-            return 0
-        if i == n_lat:
-            return len(verts) - 1
-        return 1 + (i - 1) * n_lon + (j % n_lon)
-
-    def tid(i, j):
-        return i * (n_lon + 1) + j
-
-    faces, fuv = [], []
-    for i in range(n_lat):
-        for j in range(n_lon):
-            a, b, c, d = (i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)
-            for tri in ((a, b, c), (a, c, d)):
-                ids = [vid(*x) for x in tri]
-                if len(set(ids)) == 3:
-                    faces.append(ids)
-                    fuv.append([tid(*x) for x in tri])
-    faces = np.array(faces)
-    mesh = HeadMesh(verts, faces, uvs, np.array(fuv))
-    # make faces CCW from outside
-    fn = mesh.face_normals()
-    centers = mesh.triangles().mean(1)
-    flip = np.sum(fn * centers, 1) < 0
-    faces[flip] = faces[flip][:, ::-1]
-    fuv = np.array(fuv)
-    fuv[flip] = fuv[flip][:, ::-1]
-    return HeadMesh(verts, faces, uvs, fuv)
 
 
 def look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:

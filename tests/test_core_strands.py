@@ -120,3 +120,14 @@ def test_transform_scales_widths():
     t = s.transformed(m)
     np.testing.assert_allclose(t.tips[0], [11, 2, 3])
     np.testing.assert_allclose(t.widths, [10, 10])
+
+
+def test_undirected_orientation():
+    from strandcap.core.conventions import undirected_angle_3d, undirected_angle_diff
+
+    # 2D angles live in [0, pi): 10 and 170 degrees are 20 degrees apart, 0 and pi are equal
+    np.testing.assert_allclose(undirected_angle_diff(np.radians(10), np.radians(170)), np.radians(20))
+    np.testing.assert_allclose(undirected_angle_diff(0.0, np.pi), 0.0, atol=1e-12)
+    np.testing.assert_allclose(undirected_angle_3d([1, 0, 0], [-1, 0, 0]), 0.0, atol=1e-7)
+    np.testing.assert_allclose(undirected_angle_3d([1, 0, 0], [1, 1, 0]), np.pi / 4)
+    np.testing.assert_allclose(undirected_angle_3d([1, 0, 0], [-1, 1, 0]), np.pi / 4)
