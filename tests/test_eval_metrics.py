@@ -1,0 +1,92 @@
+"""Metrics with closed-form answers (issue 3)."""
+
+import numpy as np
+import pytest
+
+from strandcap.core import Strands
+from strandcap.eval import evaluate, format_table
+
+
+def wavy_strands(n=60, length=6.0, seed=0):
+    """Smooth curved strands ~1 mm apart (no two closer than the thresholds)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, 40)[:, None]
+    polys = []
+    for i in range(n):
+        base = np.array([(i % 10) * 1.5, (i // 10) * 1.5, 0.0])
+        bend = rng.uniform(-0.5, 0.5, 3)
+        p = base + np.c_[0.3 * np.sin(3 * t), 0.2 * t, length * t] + bend * t**2
+        polys.append(p)
+    return Strands.from_list(polys)
+
+
+def test_identical_strands_score_one_everywhere():
+    gt = wavy_strands()
+    ev = evaluate(gt, gt, region="eyebrow")
+    for s in ev.scores:
+        assert (s.precision, s.recall, s.f1, s.sc, s.root_accuracy) == pytest.approx((1, 1, 1, 1, 1))
+    assert ev.strand_count_ratio == 1 and ev.length_wasserstein_mm == 0 and ev.length_hist_l1 == 0
+    assert "F1" in format_table(ev)
+
+
+def test_shift_by_0_15_mm_fails_at_0_1_and_passes_at_0_2():
+    # straight strands along z shifted along x: every point is exactly 0.15 mm away
+    shift = np.array([0.15, 0.0, 0.0])
+    gt_straight = Strands.from_list(
+        [
+            np.c_[np.full(30, (i % 10) * 1.5), np.full(30, (i // 10) * 1.5), np.linspace(0, 5, 30)]
+            for i in range(40)
+        ]
+    )
+    pred = gt_straight.replace(points=gt_straight.points + shift)
+    ev = evaluate(pred, gt_straight, thresholds=[(0.1, 10), (0.2, 10)])
+    assert ev.scores[0].f1 == 0.0
+    assert ev.scores[1].f1 == pytest.approx(1.0)
+
+
+def test_copy_cut_into_four_pieces_keeps_f1_and_has_sc_near_quarter():
+    gt = wavy_strands()
+    pieces = []
+    for st in gt:
+        # cut at shared points so the pieces cover the strand without gaps
+        for k in range(4):
+            pieces.append(st[k * 10 - (k > 0) : (k + 1) * 10])
+    pred = Strands.from_list(pieces)
+    ev = evaluate(pred, gt, thresholds=[(0.1, 10)])
+    s = ev.scores[0]
+    assert s.f1 == pytest.approx(1.0)
+    assert 0.2 < s.sc < 0.32
+    assert s.root_accuracy == pytest.approx(1.0)
+    assert ev.strand_count_ratio == 4
+
+
+def test_reversed_strands_have_root_accuracy_zero():
+    gt = wavy_strands()
+    ev = evaluate(gt.reverse(), gt, region="eyebrow")
+    for s in ev.scores:
+        assert s.f1 == pytest.approx(1.0) and s.sc == pytest.approx(1.0)
+        assert s.root_accuracy == 0.0
+
+
+def test_angle_threshold_rejects_crossing_strands():
+    gt = Strands.from_list([np.c_[np.linspace(0, 5, 50), np.zeros(50), np.zeros(50)]])
+    # same place, crossing at 45 degrees: close in distance only near the crossing point
+    c = np.linspace(-2, 2, 50)
+    pred = Strands.from_list([np.c_[2.5 + c, c, np.zeros(50)]])
+    ev = evaluate(pred, gt, thresholds=[(0.5, 10), (0.5, 50)])
+    assert ev.scores[0].recall == 0.0
+    assert ev.scores[1].recall > 0.0
+
+
+def test_dense_neighbourhoods_do_not_lose_matches():
+    # 400 parallel strands 0.01 mm apart: every point has more than K candidates in range
+    z = np.linspace(0, 2, 21)
+    gt = Strands.from_list([np.c_[np.full(21, 0.01 * i), np.zeros(21), z] for i in range(400)])
+    ev = evaluate(gt, gt, thresholds=[(0.1, 10)])
+    assert ev.scores[0].sc == pytest.approx(1.0) and ev.scores[0].f1 == pytest.approx(1.0)
+
+
+def test_empty_prediction_scores_zero():
+    gt = wavy_strands(5)
+    ev = evaluate(Strands.empty(), gt, region="beard")
+    assert all(s.recall == 0 and s.f1 == 0 and s.sc == 0 for s in ev.scores)
