@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from strandcap.core import Cameras, Strands
+from strandcap.core.cameras import look_at
 from strandcap.geometry.primitives import uv_sphere  # noqa: F401 - re-exported for tests
 from strandcap.io import write_image, write_mesh
 
@@ -30,21 +31,6 @@ def random_strands(n: int = 20, seed: int = 0, attributes: bool = True) -> Stran
         widths=rng.uniform(0.02, 0.1, p),
         colors=rng.random((p, 3)),
     )
-
-
-def look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
-    """OpenCV world-to-camera matrix looking from ``eye`` at ``target`` (image y down)."""
-    eye, target, up = (np.asarray(x, np.float64) for x in (eye, target, up))
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)  # right = forward x up for y-down images
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    r = np.stack([x, y, z])
-    vm = np.eye(4)
-    vm[:3, :3] = r
-    vm[:3, 3] = -r @ eye
-    return vm
 
 
 def ring_cameras(n: int = 4, distance: float = 400.0, size=(64, 48), f: float = 80.0) -> Cameras:

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
-from helpers import look_at
 
 from strandcap.core import Cameras, GaussianSet, HeadMesh
+from strandcap.core.cameras import look_at
 from strandcap.core.gaussians import matrix_to_quat, quat_to_matrix
 
 

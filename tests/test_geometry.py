@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import look_at, uv_sphere
+from helpers import look_at, uv_sphere  # noqa: F401
 
 from strandcap.core import Cameras, HeadMesh
 from strandcap.geometry import MeshQuery, root_frames

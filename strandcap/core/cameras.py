@@ -161,3 +161,20 @@ def camera_problems(viewmats, Ks, widths, heights, names) -> list[str]:
         if widths[i] <= 0 or heights[i] <= 0:
             problems.append(f"camera {name}: image size must be positive")
     return problems
+
+
+def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """OpenCV world-to-camera ``(4, 4)`` looking from ``eye (3,)`` at ``target (3,)``.
+
+    ``up (3,)`` is the world direction that appears up in the image (image y points down).
+    """
+    eye, target, up = (np.asarray(x, np.float64) for x in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)  # image right = forward x up, for a y-down image
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    vm = np.eye(4)
+    vm[:3, :3] = np.stack([x, y, z])
+    vm[:3, 3] = -vm[:3, :3] @ eye
+    return vm

@@ -1,0 +1,1 @@
+"""Synthetic facial-hair captures with ground truth. Never imports ``strandcap.stages``."""
