@@ -409,11 +409,12 @@ def _check_visibility(cams: Cameras, mesh: HeadMesh, report) -> None:
 
 
 # ---------------------------------------------------------------------------- writing
-def write_capture(capture: Capture, folder: str | os.PathLike, overwrite: bool = False) -> Path:
+def write_capture(capture: Capture, folder: str | os.PathLike, overwrite: bool = False, extra=None) -> Path:
     """Write ``capture`` as a native capture folder (PNG images and mattes, head.obj, mm).
 
     The folder is assembled beside the target and renamed into place, so a crash leaves
-    either the old folder or the complete new one.
+    either the old folder or the complete new one. ``extra(tmp_folder)`` may add files to the
+    folder before it is moved into place.
     """
     folder = Path(folder)
     if folder.exists() and not overwrite:
@@ -454,6 +455,8 @@ def write_capture(capture: Capture, folder: str | os.PathLike, overwrite: bool =
             "views": views,
         }
         (tmp / CAPTURE_FILE).write_text(json.dumps(meta, indent=1), encoding="utf-8")
+        if extra is not None:
+            extra(tmp)
         if folder.exists():
             old = folder.with_name(f".{folder.name}.old")
             shutil.rmtree(old, ignore_errors=True)

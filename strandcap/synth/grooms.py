@@ -164,7 +164,7 @@ def _rotate_toward(d, target, angle):
 
 def growth_directions(style: GroomStyle, roots, normals, gravity, mesh: HeadMesh, rng):
     """In-skin growth direction ``(n, 3)`` per root (unit, tangent to the skin)."""
-    x, y = roots[:, 0], roots[:, 1]
+    x = roots[:, 0]
     n = len(roots)
     if style.hair_type == "eyebrow":
         side = np.sign(x)
