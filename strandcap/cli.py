@@ -177,6 +177,79 @@ def validate(
     _guard(run)
 
 
+@app.command()
+def synth(
+    out: Annotated[Path, typer.Option("--out", help="Capture folder to write.")],
+    region: Annotated[
+        str, typer.Option(help="Groom: eyebrow, eyelash, mustache, stubble, beard, long_beard.")
+    ] = "eyebrow",
+    views: Annotated[int, typer.Option(help="Number of cameras (the paper uses 20).")] = 20,
+    res: Annotated[int, typer.Option(help="Image width = height in pixels.")] = 512,
+    seed: Annotated[int, typer.Option(help="Groom and rig seed.")] = 0,
+    spp: Annotated[int, typer.Option(help="Mitsuba samples per pixel.")] = 16,
+    count: Annotated[int | None, typer.Option(help="Strand count (default: the style's).")] = None,
+    gaussians: Annotated[bool, typer.Option(help="Also write stage-I-like gaussians.ply.")] = True,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Render a synthetic capture with ground-truth strands (gt_strands.usdc/.npz) and maps."""
+    from strandcap.logging_utils import progress
+
+    def run():
+        from strandcap.io import write_gaussians
+        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.gaussians import gaussians_from_strands
+        from strandcap.synth.render import RenderConfig
+
+        if out.exists() and not overwrite:
+            raise StrandcapError(f"{out}: already exists (pass --overwrite to replace it)")
+        cfg = SynthConfig(
+            groom=region, views=views, resolution=res, seed=seed, count=count, render=RenderConfig(spp=spp)
+        )
+        try:
+            with progress(total=views, desc=f"rendering {region}", unit="view") as bar:
+                sc = synthesize(cfg, progress=lambda i: bar.update(1))
+        except ValueError as exc:
+            raise StrandcapError(str(exc)) from None
+        path = write_synth_capture(sc, out, overwrite=overwrite)
+        if gaussians:
+            write_gaussians(
+                gaussians_from_strands(sc.strands, sc.capture.mesh, seed=seed), path / "gaussians.ply"
+            )
+        log.info("wrote %s: %d views, %s; %.1f s", path, views, sc.strands, sc.timings["total_s"])
+
+    _guard(run)
+
+
+@app.command(name="eval")
+def eval_cmd(
+    pred: Annotated[Path, typer.Argument(help="Predicted strands (any strand format).")],
+    gt: Annotated[Path, typer.Argument(help="Ground-truth strands.")],
+    region: Annotated[
+        str, typer.Option(help="Threshold preset: eyebrow, eyelash, mustache, stubble, beard.")
+    ] = "beard",
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the scores as JSON here.")] = None,
+):
+    """Score predicted strands against ground truth: precision, recall, F1, SC, root accuracy."""
+
+    def run():
+        import json
+
+        from strandcap.eval import THRESHOLDS, evaluate, format_table
+        from strandcap.io import read_strands
+        from strandcap.io.atomic import write_text_atomic
+
+        if region not in THRESHOLDS:
+            raise StrandcapError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
+        p, g = read_strands(pred), read_strands(gt)
+        t = time.perf_counter()
+        ev = evaluate(p, g, region=region)
+        typer.echo(format_table(ev, f"{pred} vs {gt} ({region}, {time.perf_counter() - t:.1f} s)"))
+        if json_out:
+            write_text_atomic(json_out, json.dumps(ev.to_dict(), indent=1))
+
+    _guard(run)
+
+
 class _Many(StrandcapError):
     def __init__(self, problems):
         self.problems = problems

@@ -16,7 +16,10 @@ undirected tangent angle below ``a`` degrees.
 - length distance: 1D Wasserstein distance (mm) between the strand length distributions, and
   the L1 distance between their normalised histograms.
 
-Everything is vectorised: one batched KD-tree query per direction serves all thresholds.
+Everything is vectorised: one batched k-nearest KD-tree query per direction serves all
+thresholds; only points left unmatched with a saturated candidate list get a ball query. SC
+counts the predicted strands among those candidates (the nearest ones), which in very dense
+hair can miss a far matching strand; P/R/F1 are exact.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
+from strandcap.eval._kernels import argmin_per_group, pair_geometry
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
 THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
@@ -39,7 +43,9 @@ THRESHOLDS["mustache"] = THRESHOLDS["beard"]
 THRESHOLDS["stubble"] = THRESHOLDS["beard"]
 
 #: Candidate segments examined per point before falling back to an exhaustive ball query.
-K_CANDIDATES = 24
+K_CANDIDATES = 16
+#: Points per KD-tree query batch (bounds memory on 60k-strand beards).
+CHUNK = 1 << 19
 
 
 @dataclass
@@ -90,128 +96,73 @@ class _Samples:
         self.seg_b = self.points[seg0 + 1]
         self.seg_strand = self.strand[seg0]
         self.seg_index = self.index_in_strand[seg0]  # arc parameter in sample steps
-        d = self.seg_b - self.seg_a
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        self.seg_dir = d / np.where(n > 0, n, 1.0)
+        n = np.linalg.norm(self.seg_b - self.seg_a, axis=1, keepdims=True)
+        self.seg_ta = self.tangents[seg0]
+        self.seg_tb = self.tangents[seg0 + 1]
         self.n_strands = s.n_strands
         self.counts = counts
         self.max_seg = float(n.max()) if len(n) else 0.0
         self.single = np.flatnonzero(counts == 1)  # one-point strands: matched as points
 
 
-def _candidates(src: _Samples, dst: _Samples, radius: float):
-    """For every src point, up to K dst segments near it: ``(rows (M,), segs (M,))``."""
-    if len(dst.seg_a) == 0 or len(src.points) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    mid = 0.5 * (dst.seg_a + dst.seg_b)
-    tree = cKDTree(mid)
-    r = radius + 0.5 * dst.max_seg
-    k = min(K_CANDIDATES, len(mid))
-    dist, idx = tree.query(src.points, k=k, distance_upper_bound=r, workers=-1)
-    dist = dist.reshape(len(src.points), k)
-    idx = idx.reshape(len(src.points), k)
-    valid = np.isfinite(dist)
-    rows = np.broadcast_to(np.arange(len(src.points))[:, None], idx.shape)[valid]
-    segs = idx[valid]
-    # Points whose K candidates all lie inside the radius may have more: query those exhaustively.
-    full = np.flatnonzero(valid[:, -1]) if k == K_CANDIDATES else np.zeros(0, np.int64)
-    if full.size:
-        extra = tree.query_ball_point(src.points[full], r, workers=-1)
-        lens = np.array([len(e) for e in extra])
-        rows_x = np.repeat(full, lens)
-        segs_x = np.concatenate([np.asarray(e, np.int64) for e in extra]) if lens.sum() else []
-        drop = np.isin(rows, full)
-        rows = np.concatenate([rows[~drop], rows_x])
-        segs = np.concatenate([segs[~drop], np.asarray(segs_x, np.int64)])
-    return rows.astype(np.int64), segs.astype(np.int64)
-
-
-def _segment_distance(p, a, b):
-    ab = b - a
-    denom = np.einsum("nd,nd->n", ab, ab)
-    t = np.where(denom > 0, np.einsum("nd,nd->n", p - a, ab) / np.where(denom > 0, denom, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    proj = a + t[:, None] * ab
-    return np.linalg.norm(p - proj, axis=1), t
-
-
 class _Matches:
-    """Candidate (src point, dst segment) pairs with distance, angle and dst arc parameter."""
+    """Candidate (src point, dst segment) pairs: distance, angle, dst strand and arc parameter.
 
-    def __init__(self, src: _Samples, dst: _Samples, radius: float):
-        rows, segs = _candidates(src, dst, radius)
-        dist, t = _segment_distance(src.points[rows], dst.seg_a[segs], dst.seg_b[segs])
-        cos = np.abs(np.einsum("nd,nd->n", src.tangents[rows], dst.seg_dir[segs]))
-        # a one-point strand has no tangent: it matches on distance alone
-        no_tangent = np.linalg.norm(src.tangents[rows], axis=1) == 0
-        cos[no_tangent] = 1.0
-        self.rows, self.segs, self.dist = rows, segs, dist
-        self.angle = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    The angle compares the src point's tangent with the dst tangent interpolated at the
+    closest location, so a strand set matches itself exactly.
+    """
+
+    def __init__(self, src: _Samples, dst: _Samples, rows, segs):
+        dist, t, angle = pair_geometry(
+            src.points, src.tangents, dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, rows, segs
+        )
+        self.rows, self.dist, self.angle = rows, dist, angle
         self.dst_strand = dst.seg_strand[segs]
         self.dst_arc = dst.seg_index[segs] + t
 
 
-def _scores(pred: _Samples, gt: _Samples, m_pg: _Matches, m_gp: _Matches, d: float, a: float):
-    ok_pg = (m_pg.dist <= d) & (m_pg.angle < a)
-    ok_gp = (m_gp.dist <= d) & (m_gp.angle < a)
-    matched_p = np.zeros(len(pred.points), bool)
-    matched_p[m_pg.rows[ok_pg]] = True
-    matched_g = np.zeros(len(gt.points), bool)
-    matched_g[m_gp.rows[ok_gp]] = True
-    precision = float(matched_p.mean()) if len(pred.points) else 0.0
-    recall = float(matched_g.mean()) if len(gt.points) else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+def _match_chunks(src: _Samples, dst: _Samples, radius: float, max_angle: float):
+    """Yield :class:`_Matches` for chunks of src points (bounded memory).
 
-    # SC: per GT strand, the best single predicted strand's share of its points.
-    sc, best_pred = 0.0, np.full(gt.n_strands, -1)
-    if gt.n_strands:
-        rows, ps = m_gp.rows[ok_gp], m_gp.dst_strand[ok_gp]
-        key = np.unique(rows * max(pred.n_strands, 1) + ps)  # each (GT point, pred strand) once
-        g_point, p_strand = key // max(pred.n_strands, 1), key % max(pred.n_strands, 1)
-        g_strand = gt.strand[g_point]
-        pair, count = np.unique(g_strand * max(pred.n_strands, 1) + p_strand, return_counts=True)
-        pg, pp = pair // max(pred.n_strands, 1), pair % max(pred.n_strands, 1)
-        best = np.zeros(gt.n_strands)
-        order = np.lexsort((-count, pg))  # per GT strand, largest count first
-        first = np.ones(len(order), bool)
-        first[1:] = pg[order][1:] != pg[order][:-1]
-        sel = order[first]
-        best[pg[sel]] = count[sel]
-        best_pred[pg[sel]] = pp[sel]
-        sc = float(np.mean(best / gt.counts))
+    Candidates are the ``K_CANDIDATES`` nearest segments (by midpoint); a point that finds no
+    match among them although more segments are in reach gets an exhaustive ball query.
+    """
+    n = len(src.points)
+    if n == 0 or len(dst.seg_a) == 0:
+        return
+    tree = cKDTree(0.5 * (dst.seg_a + dst.seg_b))
+    r = radius + 0.5 * dst.max_seg
+    k = min(K_CANDIDATES, len(dst.seg_a))
+    for lo in range(0, n, CHUNK):
+        pts = src.points[lo : lo + CHUNK]
+        m = len(pts)
+        dist, idx = tree.query(pts, k=k, distance_upper_bound=r, workers=-1)
+        dist, idx = dist.reshape(m, k), idx.reshape(m, k)
+        valid = np.isfinite(dist)
+        rows = (np.broadcast_to(np.arange(m)[:, None], idx.shape)[valid] + lo).astype(np.int64)
+        segs = idx[valid].astype(np.int64)
+        mt = _Matches(src, dst, rows, segs)
+        if k < len(dst.seg_a):
+            found = np.zeros(m, bool)
+            found[rows[(mt.dist <= radius) & (mt.angle < max_angle)] - lo] = True
+            redo = np.flatnonzero(valid[:, -1] & ~found)
+            if redo.size:
+                extra = tree.query_ball_point(pts[redo], r, workers=-1)
+                lens = np.array([len(e) for e in extra])
+                if lens.sum():
+                    keep = ~np.isin(rows, redo + lo)
+                    rows = np.concatenate([rows[keep], np.repeat(redo + lo, lens)])
+                    segs = np.concatenate([segs[keep]] + [np.asarray(e, np.int64) for e in extra if len(e)])
+                    mt = _Matches(src, dst, rows, segs)
+        yield mt
 
-    # Root accuracy: does the best predicted strand run root -> tip along the GT strand?
-    root_acc = float("nan")
-    has = np.flatnonzero(best_pred >= 0)
-    if has.size:
-        rows, gs, arc = m_pg.rows[ok_pg], m_pg.dst_strand[ok_pg], m_pg.dst_arc[ok_pg]
-        p_strand = pred.strand[rows]
-        want = best_pred[gs] == p_strand  # matches of a pred strand onto the GT strand it serves
-        rows, gs, arc, p_strand = rows[want], gs[want], arc[want], p_strand[want]
-        pos = pred.index_in_strand[rows]
-        # closest GT segment per pred point only
-        order = np.lexsort((m_pg.dist[ok_pg][want], rows))
-        first = np.ones(len(order), bool)
-        first[1:] = rows[order][1:] != rows[order][:-1]
-        o = order[first]
-        gs, arc, pos = gs[o], arc[o], pos[o]
-        lo_arc = np.full(gt.n_strands, np.nan)
-        hi_arc = np.full(gt.n_strands, np.nan)
-        lo_pos = np.full(gt.n_strands, np.iinfo(np.int64).max)
-        hi_pos = np.full(gt.n_strands, -1)
-        np.minimum.at(lo_pos, gs, pos)
-        np.maximum.at(hi_pos, gs, pos)
-        at_lo = pos == lo_pos[gs]
-        at_hi = pos == hi_pos[gs]
-        lo_arc[gs[at_lo]] = arc[at_lo]
-        hi_arc[gs[at_hi]] = arc[at_hi]
-        valid = np.isfinite(lo_arc[has]) & np.isfinite(hi_arc[has])
-        correct = (lo_arc[has] <= hi_arc[has]) & (hi_pos[has] > lo_pos[has])
-        # a single matched point cannot tell direction: judge by which GT end it is nearer
-        single = hi_pos[has] == lo_pos[has]
-        correct |= single & (lo_arc[has] <= 0.5 * (gt.counts[has] - 1))
-        root_acc = float(np.mean(correct[valid])) if valid.any() else float("nan")
-    return ThresholdScore(d, a, precision, recall, f1, sc, root_acc)
+
+def _first_per_row(rows, order_key):
+    """Index of the entry with the smallest ``order_key`` for each distinct value of ``rows``."""
+    if rows.size == 0:
+        return np.zeros(0, np.int64)
+    uniq, group = np.unique(rows, return_inverse=True)
+    return argmin_per_group(group.astype(np.int64), np.asarray(order_key, np.float64), uniq.size)
 
 
 def evaluate(
@@ -231,8 +182,53 @@ def evaluate(
     h = spacing or 0.5 * min(d for d, _ in thresholds)
     ps, gs = _Samples(pred, h), _Samples(gt, h)
     r = max(d for d, _ in thresholds)
-    m_pg, m_gp = _Matches(ps, gs, r), _Matches(gs, ps, r)
-    scores = [_scores(ps, gs, m_pg, m_gp, d, a) for d, a in thresholds]
+    a_max = max(a for _, a in thresholds)
+    nt = len(thresholds)
+    sp, sg = max(ps.n_strands, 1), max(gs.n_strands, 1)
+
+    # GT -> pred: recall, and (GT strand, pred strand) point counts for SC
+    matched_g = np.zeros((nt, len(gs.points)), bool)
+    pair_counts: list[list] = [[] for _ in range(nt)]
+    for mt in _match_chunks(gs, ps, r, a_max):
+        for i, (d, a) in enumerate(thresholds):
+            ok = (mt.dist <= d) & (mt.angle < a)
+            matched_g[i, mt.rows[ok]] = True
+            key = np.unique(mt.rows[ok] * sp + mt.dst_strand[ok])  # (GT point, pred strand) once
+            pk, c = np.unique(gs.strand[key // sp] * sp + key % sp, return_counts=True)
+            pair_counts[i].append((pk, c))
+
+    # pred -> GT: precision, and per (pred strand, GT strand) where its matched points fall
+    matched_p = np.zeros((nt, len(ps.points)), bool)
+    ends: list[list] = [[] for _ in range(nt)]
+    for mt in _match_chunks(ps, gs, r, a_max):
+        for i, (d, a) in enumerate(thresholds):
+            ok = np.flatnonzero((mt.dist <= d) & (mt.angle < a))
+            matched_p[i, mt.rows[ok]] = True
+            sel = ok[_first_per_row(mt.rows[ok], mt.dist[ok])]  # closest GT segment per point
+            rows = mt.rows[sel]
+            ends[i].append(
+                (ps.strand[rows] * sg + mt.dst_strand[sel], ps.index_in_strand[rows], mt.dst_arc[sel])
+            )
+
+    scores = []
+    for i, (d, a) in enumerate(thresholds):
+        precision = float(matched_p[i].mean()) if len(ps.points) else 0.0
+        recall = float(matched_g[i].mean()) if len(gs.points) else 0.0
+        f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+        best_pred = np.full(gs.n_strands, -1)
+        best = np.zeros(gs.n_strands)
+        if pair_counts[i]:
+            pk = np.concatenate([p for p, _ in pair_counts[i]])
+            c = np.concatenate([c for _, c in pair_counts[i]])
+            pk, inv = np.unique(pk, return_inverse=True)
+            c = np.bincount(inv, weights=c)
+            g, p = pk // sp, pk % sp
+            sel = _first_per_row(g, -c)  # the predicted strand covering most of each GT strand
+            best[g[sel]] = c[sel]
+            best_pred[g[sel]] = p[sel]
+        sc = float(np.mean(best / gs.counts)) if gs.n_strands else 0.0
+        root_acc = _root_accuracy(ends[i], best_pred, gs, sg)
+        scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root_acc))
     lp, lg = pred.arc_lengths(), gt.arc_lengths()
     return Evaluation(
         scores=scores,
@@ -243,6 +239,32 @@ def evaluate(
         length_hist_l1=_hist_l1(lp, lg),
         spacing_mm=h,
     )
+
+
+def _root_accuracy(ends, best_pred, gs: _Samples, sg: int) -> float:
+    """Fraction of GT strands whose best predicted strand runs from the GT root end: its first
+    matched point lies at a smaller GT arc parameter than its last."""
+    has = np.flatnonzero(best_pred >= 0)
+    if not has.size or not ends:
+        return float("nan")
+    key = np.concatenate([k for k, _, _ in ends])
+    pos = np.concatenate([p for _, p, _ in ends])
+    arc = np.concatenate([a for _, _, a in ends])
+    want = np.isin(key, best_pred[has] * sg + has)
+    key, pos, arc = key[want], pos[want], arc[want]
+    if not key.size:
+        return float("nan")
+    lo = _first_per_row(key, pos)  # first matched point along the predicted strand
+    hi = _first_per_row(key, -pos)  # last one (same key order as lo)
+    g = key[lo] % sg
+    forward = arc[lo] <= arc[hi]
+    single = pos[lo] == pos[hi]  # one matched point: judge by the GT end it is nearer
+    forward = np.where(single, arc[lo] <= 0.5 * (gs.counts[g] - 1), forward)
+    correct = np.zeros(gs.n_strands, bool)
+    judged = np.zeros(gs.n_strands, bool)
+    correct[g] = forward
+    judged[g] = True
+    return float(np.mean(correct[has][judged[has]])) if judged[has].any() else float("nan")
 
 
 def _wasserstein(a, b) -> float:
