@@ -90,3 +90,38 @@ def test_empty_prediction_scores_zero():
     gt = wavy_strands(5)
     ev = evaluate(Strands.empty(), gt, region="beard")
     assert all(s.recall == 0 and s.f1 == 0 and s.sc == 0 for s in ev.scores)
+
+
+def test_kernels_match_their_references():
+    from strandcap.eval._kernels import (
+        group_pairs,
+        group_pairs_reference,
+        pair_geometry,
+        pair_geometry_reference,
+    )
+
+    rng = np.random.default_rng(0)
+    n, s, m = 50, 30, 400
+    src, tan = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    tan[0] = 0
+    a, b = rng.normal(size=(s, 3)), rng.normal(size=(s, 3))
+    ta, tb = rng.normal(size=(s, 3)), rng.normal(size=(s, 3))
+    rows = np.sort(rng.integers(0, n, m))
+    segs = rng.integers(0, s, m)
+    for x, y in zip(
+        pair_geometry(src, tan, a, b, ta, tb, rows, segs),
+        pair_geometry_reference(src, tan, a, b, ta, tb, rows, segs),
+        strict=True,
+    ):
+        np.testing.assert_allclose(x, y, atol=1e-9)
+    ok = rng.random(m) < 0.7
+    dst = rng.integers(0, 6, m)
+    arc = rng.random(m) * 10
+    dist = rng.random(m)
+    src_strand = np.repeat(np.arange(10), 5)
+    for closest in (False, True):
+        got = group_pairs(rows, ok, dst, arc, dist, src_strand, closest)
+        order = np.lexsort((got[1], got[0]))
+        ref = group_pairs_reference(rows, ok, dst, arc, dist, src_strand, closest)
+        for x, y in zip(got, ref, strict=True):
+            np.testing.assert_allclose(np.asarray(x)[order], y)

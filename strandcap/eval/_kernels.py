@@ -72,3 +72,146 @@ def argmin_per_group(group, value, n_groups):
             best[g] = value[k]
             idx[g] = k
     return idx
+
+
+@numba.njit(cache=True)
+def group_pairs(rows, ok, dst_strand, dst_arc, dist, src_strand, closest_only):
+    """Reduce candidate matches to (src strand, dst strand) pairs.
+
+    ``rows`` are sorted src point ids (candidates of one point are contiguous) and
+    ``src_strand[row]`` is non-decreasing. Per pair: the number of distinct src points matched,
+    and the first/last such point with the dst arc parameter there. With ``closest_only`` a
+    point contributes only its closest passing candidate. Returns arrays
+    ``(src, dst, count, first_row, last_row, first_arc, last_arc)``.
+    """
+    m = rows.shape[0]
+    out_s = np.empty(m, np.int64)
+    out_d = np.empty(m, np.int64)
+    out_c = np.empty(m, np.int64)
+    out_f = np.empty(m, np.int64)
+    out_l = np.empty(m, np.int64)
+    out_fa = np.empty(m)
+    out_la = np.empty(m)
+    n_out = 0
+    cap = 512
+    keys = np.empty(cap, np.int64)
+    cnt = np.empty(cap, np.int64)
+    first = np.empty(cap, np.int64)
+    last = np.empty(cap, np.int64)
+    farc = np.empty(cap)
+    larc = np.empty(cap)
+    n_local = 0
+    cur_strand = -1
+    row_d = np.empty(64, np.int64)
+    row_a = np.empty(64)
+    row_best = np.empty(64)
+    k = 0
+    while k <= m:
+        # flush a finished src strand
+        if k == m or (src_strand[rows[k]] != cur_strand and cur_strand >= 0):
+            for j in range(n_local):
+                out_s[n_out] = cur_strand
+                out_d[n_out] = keys[j]
+                out_c[n_out] = cnt[j]
+                out_f[n_out] = first[j]
+                out_l[n_out] = last[j]
+                out_fa[n_out] = farc[j]
+                out_la[n_out] = larc[j]
+                n_out += 1
+            n_local = 0
+            if k == m:
+                break
+        cur_strand = src_strand[rows[k]]
+        r = rows[k]
+        # distinct passing dst strands of this row (or its closest passing candidate)
+        n_row = 0
+        while k < m and rows[k] == r:
+            if ok[k]:
+                d = dst_strand[k]
+                found = -1
+                for q in range(n_row):
+                    if row_d[q] == d:
+                        found = q
+                        break
+                if found < 0 and n_row < 64:
+                    row_d[n_row] = d
+                    row_a[n_row] = dst_arc[k]
+                    row_best[n_row] = dist[k]
+                    n_row += 1
+                elif found >= 0 and dist[k] < row_best[found]:
+                    row_a[found] = dst_arc[k]
+                    row_best[found] = dist[k]
+            k += 1
+        if closest_only and n_row > 1:
+            b = 0
+            for q in range(1, n_row):
+                if row_best[q] < row_best[b]:
+                    b = q
+            row_d[0], row_a[0], row_best[0] = row_d[b], row_a[b], row_best[b]
+            n_row = 1
+        for q in range(n_row):
+            d = row_d[q]
+            found = -1
+            for j in range(n_local):
+                if keys[j] == d:
+                    found = j
+                    break
+            if found < 0:
+                if n_local == cap:  # grow the local map
+                    cap *= 2
+                    keys2 = np.empty(cap, np.int64)
+                    cnt2 = np.empty(cap, np.int64)
+                    first2 = np.empty(cap, np.int64)
+                    last2 = np.empty(cap, np.int64)
+                    farc2 = np.empty(cap)
+                    larc2 = np.empty(cap)
+                    keys2[:n_local] = keys[:n_local]
+                    cnt2[:n_local] = cnt[:n_local]
+                    first2[:n_local] = first[:n_local]
+                    last2[:n_local] = last[:n_local]
+                    farc2[:n_local] = farc[:n_local]
+                    larc2[:n_local] = larc[:n_local]
+                    keys, cnt, first, last, farc, larc = keys2, cnt2, first2, last2, farc2, larc2
+                keys[n_local] = d
+                cnt[n_local] = 1
+                first[n_local] = r
+                last[n_local] = r
+                farc[n_local] = row_a[q]
+                larc[n_local] = row_a[q]
+                n_local += 1
+            else:
+                cnt[found] += 1
+                last[found] = r
+                larc[found] = row_a[q]
+    return (
+        out_s[:n_out],
+        out_d[:n_out],
+        out_c[:n_out],
+        out_f[:n_out],
+        out_l[:n_out],
+        out_fa[:n_out],
+        out_la[:n_out],
+    )
+
+
+def group_pairs_reference(rows, ok, dst_strand, dst_arc, dist, src_strand, closest_only):
+    """Plain numpy version of :func:`group_pairs` (outputs sorted by (src, dst))."""
+    k = np.flatnonzero(ok)
+    r, d, a, di = rows[k], dst_strand[k], dst_arc[k], dist[k]
+    # the closest candidate per (row, dst strand), or per row
+    group = r if closest_only else r * (d.max() + 1 if d.size else 1) + d
+    order = np.lexsort((di, group))
+    first = np.ones(len(order), bool)
+    first[1:] = group[order][1:] != group[order][:-1]
+    sel = order[first]
+    r, d, a = r[sel], d[sel], a[sel]
+    s = src_strand[r]
+    out = []
+    for key in sorted(set(zip(s.tolist(), d.tolist(), strict=True))):
+        m = (s == key[0]) & (d == key[1])
+        rr, aa = r[m], a[m]
+        i_f, i_l = np.argmin(rr), np.argmax(rr)
+        out.append((key[0], key[1], m.sum(), rr[i_f], rr[i_l], aa[i_f], aa[i_l]))
+    if not out:
+        return tuple(np.zeros(0) for _ in range(7))
+    return tuple(np.array(col) for col in zip(*out, strict=True))

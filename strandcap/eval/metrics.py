@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
-from strandcap.eval._kernels import argmin_per_group, pair_geometry
+from strandcap.eval._kernels import argmin_per_group, group_pairs, pair_geometry
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
 THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
@@ -122,7 +122,7 @@ class _Matches:
 
 
 def _match_chunks(src: _Samples, dst: _Samples, radius: float, max_angle: float):
-    """Yield :class:`_Matches` for chunks of src points (bounded memory).
+    """Yield :class:`_Matches` for chunks of whole src strands (bounded memory), rows sorted.
 
     Candidates are the ``K_CANDIDATES`` nearest segments (by midpoint); a point that finds no
     match among them although more segments are in reach gets an exhaustive ball query.
@@ -133,8 +133,10 @@ def _match_chunks(src: _Samples, dst: _Samples, radius: float, max_angle: float)
     tree = cKDTree(0.5 * (dst.seg_a + dst.seg_b))
     r = radius + 0.5 * dst.max_seg
     k = min(K_CANDIDATES, len(dst.seg_a))
-    for lo in range(0, n, CHUNK):
-        pts = src.points[lo : lo + CHUNK]
+    # chunk boundaries at strand starts, so no strand straddles two chunks
+    bounds = np.unique(np.r_[src.offsets[np.searchsorted(src.offsets, np.arange(0, n, CHUNK))], n])
+    for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        pts = src.points[lo:hi]
         m = len(pts)
         dist, idx = tree.query(pts, k=k, distance_upper_bound=r, workers=-1)
         dist, idx = dist.reshape(m, k), idx.reshape(m, k)
@@ -153,7 +155,8 @@ def _match_chunks(src: _Samples, dst: _Samples, radius: float, max_angle: float)
                     keep = ~np.isin(rows, redo + lo)
                     rows = np.concatenate([rows[keep], np.repeat(redo + lo, lens)])
                     segs = np.concatenate([segs[keep]] + [np.asarray(e, np.int64) for e in extra if len(e)])
-                    mt = _Matches(src, dst, rows, segs)
+                    order = np.argsort(rows, kind="stable")
+                    mt = _Matches(src, dst, rows[order], segs[order])
         yield mt
 
 
@@ -184,31 +187,25 @@ def evaluate(
     r = max(d for d, _ in thresholds)
     a_max = max(a for _, a in thresholds)
     nt = len(thresholds)
-    sp, sg = max(ps.n_strands, 1), max(gs.n_strands, 1)
 
-    # GT -> pred: recall, and (GT strand, pred strand) point counts for SC
+    # GT -> pred: recall, and per (GT strand, pred strand) the number of GT points matched
     matched_g = np.zeros((nt, len(gs.points)), bool)
-    pair_counts: list[list] = [[] for _ in range(nt)]
+    sc_pairs: list[list] = [[] for _ in range(nt)]
     for mt in _match_chunks(gs, ps, r, a_max):
         for i, (d, a) in enumerate(thresholds):
             ok = (mt.dist <= d) & (mt.angle < a)
             matched_g[i, mt.rows[ok]] = True
-            key = np.unique(mt.rows[ok] * sp + mt.dst_strand[ok])  # (GT point, pred strand) once
-            pk, c = np.unique(gs.strand[key // sp] * sp + key % sp, return_counts=True)
-            pair_counts[i].append((pk, c))
+            g, p, c, *_ = group_pairs(mt.rows, ok, mt.dst_strand, mt.dst_arc, mt.dist, gs.strand, False)
+            sc_pairs[i].append((g, p, c))
 
-    # pred -> GT: precision, and per (pred strand, GT strand) where its matched points fall
+    # pred -> GT: precision, and per (pred strand, GT strand) where its first/last point falls
     matched_p = np.zeros((nt, len(ps.points)), bool)
-    ends: list[list] = [[] for _ in range(nt)]
+    run_pairs: list[list] = [[] for _ in range(nt)]
     for mt in _match_chunks(ps, gs, r, a_max):
         for i, (d, a) in enumerate(thresholds):
-            ok = np.flatnonzero((mt.dist <= d) & (mt.angle < a))
+            ok = (mt.dist <= d) & (mt.angle < a)
             matched_p[i, mt.rows[ok]] = True
-            sel = ok[_first_per_row(mt.rows[ok], mt.dist[ok])]  # closest GT segment per point
-            rows = mt.rows[sel]
-            ends[i].append(
-                (ps.strand[rows] * sg + mt.dst_strand[sel], ps.index_in_strand[rows], mt.dst_arc[sel])
-            )
+            run_pairs[i].append(group_pairs(mt.rows, ok, mt.dst_strand, mt.dst_arc, mt.dist, ps.strand, True))
 
     scores = []
     for i, (d, a) in enumerate(thresholds):
@@ -217,17 +214,16 @@ def evaluate(
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
         best_pred = np.full(gs.n_strands, -1)
         best = np.zeros(gs.n_strands)
-        if pair_counts[i]:
-            pk = np.concatenate([p for p, _ in pair_counts[i]])
-            c = np.concatenate([c for _, c in pair_counts[i]])
-            pk, inv = np.unique(pk, return_inverse=True)
-            c = np.bincount(inv, weights=c)
-            g, p = pk // sp, pk % sp
-            sel = _first_per_row(g, -c)  # the predicted strand covering most of each GT strand
-            best[g[sel]] = c[sel]
-            best_pred[g[sel]] = p[sel]
+        if sc_pairs[i]:
+            g = np.concatenate([x[0] for x in sc_pairs[i]])
+            p = np.concatenate([x[1] for x in sc_pairs[i]])
+            c = np.concatenate([x[2] for x in sc_pairs[i]])
+            if g.size:
+                sel = _first_per_row(g, -c)  # the predicted strand covering most of each GT strand
+                best[g[sel]] = c[sel]
+                best_pred[g[sel]] = p[sel]
         sc = float(np.mean(best / gs.counts)) if gs.n_strands else 0.0
-        root_acc = _root_accuracy(ends[i], best_pred, gs, sg)
+        root_acc = _root_accuracy(run_pairs[i], best_pred, gs)
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root_acc))
     lp, lg = pred.arc_lengths(), gt.arc_lengths()
     return Evaluation(
@@ -241,29 +237,22 @@ def evaluate(
     )
 
 
-def _root_accuracy(ends, best_pred, gs: _Samples, sg: int) -> float:
+def _root_accuracy(run_pairs, best_pred, gs: _Samples) -> float:
     """Fraction of GT strands whose best predicted strand runs from the GT root end: its first
     matched point lies at a smaller GT arc parameter than its last."""
     has = np.flatnonzero(best_pred >= 0)
-    if not has.size or not ends:
+    if not has.size or not run_pairs:
         return float("nan")
-    key = np.concatenate([k for k, _, _ in ends])
-    pos = np.concatenate([p for _, p, _ in ends])
-    arc = np.concatenate([a for _, _, a in ends])
-    want = np.isin(key, best_pred[has] * sg + has)
-    key, pos, arc = key[want], pos[want], arc[want]
-    if not key.size:
-        return float("nan")
-    lo = _first_per_row(key, pos)  # first matched point along the predicted strand
-    hi = _first_per_row(key, -pos)  # last one (same key order as lo)
-    g = key[lo] % sg
-    forward = arc[lo] <= arc[hi]
-    single = pos[lo] == pos[hi]  # one matched point: judge by the GT end it is nearer
-    forward = np.where(single, arc[lo] <= 0.5 * (gs.counts[g] - 1), forward)
-    correct = np.zeros(gs.n_strands, bool)
+    p, g, _, f, l, fa, la = (np.concatenate([x[j] for x in run_pairs]) for j in range(7))
+    want = best_pred[g] == p  # the run of each GT strand's best predicted strand on it
+    p, g, f, l, fa, la = p[want], g[want], f[want], l[want], fa[want], la[want]
+    forward = fa <= la
+    single = f == l  # one matched point: judge by the GT end it is nearer
+    forward = np.where(single, fa <= 0.5 * (gs.counts[g] - 1), forward)
     judged = np.zeros(gs.n_strands, bool)
-    correct[g] = forward
+    correct = np.zeros(gs.n_strands, bool)
     judged[g] = True
+    correct[g] = forward
     return float(np.mean(correct[has][judged[has]])) if judged[has].any() else float("nan")
 
 

@@ -108,3 +108,37 @@ def rasterize_strands(
     )
     alpha = 1.0 - np.exp(log_t)
     return alpha.astype(np.float32), angle.astype(np.float32), depth.astype(np.float32)
+
+
+def raster_reference(p0, p1, z0, z1, half_w, mesh_depth, eps=0.2, min_cover=0.5):
+    """Plain numpy version of the kernel (one segment at a time over all pixels), for tests.
+
+    Returns ``(alpha, angle, depth)`` like :func:`rasterize_strands`.
+    """
+    h, w = mesh_depth.shape
+    jj, ii = np.mgrid[0:h, 0:w]
+    cx, cy = ii + 0.5, jj + 0.5
+    log_t = np.zeros((h, w))
+    angle = np.full((h, w), np.nan)
+    depth = np.full((h, w), np.inf)
+    for s in range(len(p0)):
+        (ax, ay), (bx, by) = p0[s], p1[s]
+        dx, dy = bx - ax, by - ay
+        ll = dx * dx + dy * dy
+        t = np.clip(((cx - ax) * dx + (cy - ay) * dy) / ll, 0, 1) if ll > 0 else np.zeros((h, w))
+        dist = np.hypot(ax + t * dx - cx, ay + t * dy - cy)
+        r = half_w[s]
+        cover = np.clip(np.minimum(dist + 0.5, r) - np.maximum(dist - 0.5, -r), 0, 1)
+        if r < 0.5:
+            cover = np.minimum(cover, 2 * r)
+        # the kernel only visits pixels within reach of the segment's bounding box
+        reach = max(r, 0.5) + 0.75
+        box = (cx >= np.floor(min(ax, bx) - reach)) & (cx <= np.ceil(max(ax, bx) + reach) + 1)
+        box &= (cy >= np.floor(min(ay, by) - reach)) & (cy <= np.ceil(max(ay, by) + reach) + 1)
+        z = z0[s] + t * (z1[s] - z0[s])
+        ok = box & (cover > 0) & (z <= mesh_depth + eps)
+        log_t[ok] += np.log1p(-np.minimum(cover[ok], 0.999))
+        front = ok & (cover >= min_cover * min(1.0, 2 * r)) & (z < depth)
+        depth[front] = z[front]
+        angle[front] = np.arctan2(dy, dx) % np.pi
+    return 1 - np.exp(log_t), angle, depth
