@@ -92,36 +92,20 @@ def test_empty_prediction_scores_zero():
     assert all(s.recall == 0 and s.f1 == 0 and s.sc == 0 for s in ev.scores)
 
 
-def test_kernels_match_their_references():
-    from strandcap.eval._kernels import (
-        group_pairs,
-        group_pairs_reference,
-        pair_geometry,
-        pair_geometry_reference,
-    )
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_matcher_agrees_with_the_all_pairs_reference(seed):
+    from strandcap.eval.metrics import evaluate_reference
 
-    rng = np.random.default_rng(0)
-    n, s, m = 50, 30, 400
-    src, tan = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
-    tan[0] = 0
-    a, b = rng.normal(size=(s, 3)), rng.normal(size=(s, 3))
-    ta, tb = rng.normal(size=(s, 3)), rng.normal(size=(s, 3))
-    rows = np.sort(rng.integers(0, n, m))
-    segs = rng.integers(0, s, m)
-    for x, y in zip(
-        pair_geometry(src, tan, a, b, ta, tb, rows, segs),
-        pair_geometry_reference(src, tan, a, b, ta, tb, rows, segs),
-        strict=True,
-    ):
-        np.testing.assert_allclose(x, y, atol=1e-9)
-    ok = rng.random(m) < 0.7
-    dst = rng.integers(0, 6, m)
-    arc = rng.random(m) * 10
-    dist = rng.random(m)
-    src_strand = np.repeat(np.arange(10), 5)
-    for closest in (False, True):
-        got = group_pairs(rows, ok, dst, arc, dist, src_strand, closest)
-        order = np.lexsort((got[1], got[0]))
-        ref = group_pairs_reference(rows, ok, dst, arc, dist, src_strand, closest)
-        for x, y in zip(got, ref, strict=True):
-            np.testing.assert_allclose(np.asarray(x)[order], y)
+    rng = np.random.default_rng(seed)
+    gt = wavy_strands(12, length=3.0, seed=seed)
+    # a messy prediction: noisy, some reversed, some cut, some missing, some extra
+    pred = gt.replace(points=gt.points + rng.normal(0, 0.08, gt.points.shape))
+    pred = pred.reverse(rng.random(pred.n_strands) < 0.3)
+    pieces = [p[: len(p) // 2 + 1] for p in pred[:4]] + [p[len(p) // 2 :] for p in pred[:4]]
+    pred = Strands.concatenate([pred[6:], Strands.from_list(pieces), wavy_strands(3, seed=9)])
+    th = [(0.1, 10), (0.3, 30), (1.0, 90)]
+    fast = evaluate(pred, gt, thresholds=th, spacing=0.1)
+    ref = evaluate_reference(pred, gt, thresholds=th, spacing=0.1)
+    for f, r in zip(fast.scores, ref.scores, strict=True):
+        assert (f.precision, f.recall, f.sc) == pytest.approx((r.precision, r.recall, r.sc), abs=1e-12)
+        assert f.root_accuracy == pytest.approx(r.root_accuracy, abs=1e-12, nan_ok=True)

@@ -50,7 +50,9 @@ def test_grooms_are_grounded_root_first_and_outside_the_skin(name, skin, query):
     np.testing.assert_allclose(s.roots, skin.point_at(s.root_face, s.root_bary), atol=1e-4)
     np.testing.assert_allclose(s.root_uv, skin.uv_at(s.root_face, s.root_bary), atol=1e-5)
     assert query.closest(s.roots).distance.max() < 1e-3
-    sd = query.closest(s.points[s.counts[0] :]).signed_distance
+    not_root = np.ones(s.n_points, bool)
+    not_root[s.offsets[:-1]] = False
+    sd = query.closest(s.points[not_root]).signed_distance
     assert np.mean(sd > -0.05) > 0.99
     lo, hi = STYLES[name].length_mm
     L = s.arc_lengths()
@@ -174,11 +176,17 @@ def test_tiny_synthetic_capture_round_trips_through_the_loader(tmp_path):
     # hair is in front of the mesh where both exist
     both = has & np.isfinite(maps["mesh_depth"])
     assert np.all(maps["hair_depth"][both] <= maps["mesh_depth"][both] + 0.2)
-    # photographs: hair pixels are darker than the skin around them
-    img = cap.views[0].image.mean(2)
-    assert (
-        img[m > 0.5].mean() < img[(m == 0) & np.isfinite(maps["mesh_depth"])].mean() or (m > 0.5).sum() == 0
-    )
+    # the photograph changes where the matte says there is hair, not elsewhere
+    from strandcap.synth.head import submesh
+    from strandcap.synth.render import render_photographs
+
+    full = load_head(skin_only=False)
+    eyes = submesh(full, np.isin(full.face_regions, [full.region_names.index(e) for e in ("eye_l", "eye_r")]))
+    bare = render_photographs(sc.capture.cameras.subset([0]), sc.capture.mesh, None, eyes, cfg.render)[0]
+    with_hair = sc.capture.views[0].image
+    diff = np.abs(with_hair - bare).mean(2)
+    m0 = sc.capture.views[0].mattes["eyebrow"]
+    assert diff[m0 > 0.3].mean() > 3 * diff[m0 == 0].mean()
 
 
 def test_cli_synth_and_eval(tmp_path):

@@ -1,7 +1,7 @@
 """Strand reconstruction metrics (paper section 4, Table 2; DESIGN.md "Evaluation").
 
-Both strand sets are resampled at a uniform spacing ``h`` (half the smallest distance threshold
-by default). A point *matches* the other set when some segment of the other set lies within
+Both strand sets are resampled at a uniform spacing ``h`` (the smallest distance threshold by
+default). A point *matches* the other set when some segment of the other set lies within
 ``d`` mm of it (exact point-to-segment distance, so the spacing does not bias distances) with an
 undirected tangent angle below ``a`` degrees.
 
@@ -16,10 +16,11 @@ undirected tangent angle below ``a`` degrees.
 - length distance: 1D Wasserstein distance (mm) between the strand length distributions, and
   the L1 distance between their normalised histograms.
 
-Everything is vectorised: one batched k-nearest KD-tree query per direction serves all
-thresholds; only points left unmatched with a saturated candidate list get a ball query. SC
-counts the predicted strands among those candidates (the nearest ones), which in very dense
-hair can miss a far matching strand; P/R/F1 are exact.
+Matching is exact and compiled: a uniform grid over the destination segments, one numba pass
+per direction (parallel over source strands) that examines every segment within reach of
+every source point and reduces SC and root direction per strand in the same pass
+(``strandcap.eval._grid``). ``evaluate_reference`` is the plain all-pairs version the tests
+compare it with.
 """
 
 from __future__ import annotations
@@ -27,10 +28,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
-from strandcap.eval._kernels import argmin_per_group, group_pairs, pair_geometry
+from strandcap.eval._grid import SegmentGrid, match_strands
+from strandcap.eval._kernels import pair_geometry_reference
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
 THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
@@ -41,11 +42,6 @@ THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
 # Mustache and stubble are beard-type hair in the paper's grouping.
 THRESHOLDS["mustache"] = THRESHOLDS["beard"]
 THRESHOLDS["stubble"] = THRESHOLDS["beard"]
-
-#: Candidate segments examined per point before falling back to an exhaustive ball query.
-K_CANDIDATES = 16
-#: Points per KD-tree query batch (bounds memory on 60k-strand beards).
-CHUNK = 1 << 19
 
 
 @dataclass
@@ -105,69 +101,6 @@ class _Samples:
         self.single = np.flatnonzero(counts == 1)  # one-point strands: matched as points
 
 
-class _Matches:
-    """Candidate (src point, dst segment) pairs: distance, angle, dst strand and arc parameter.
-
-    The angle compares the src point's tangent with the dst tangent interpolated at the
-    closest location, so a strand set matches itself exactly.
-    """
-
-    def __init__(self, src: _Samples, dst: _Samples, rows, segs):
-        dist, t, angle = pair_geometry(
-            src.points, src.tangents, dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, rows, segs
-        )
-        self.rows, self.dist, self.angle = rows, dist, angle
-        self.dst_strand = dst.seg_strand[segs]
-        self.dst_arc = dst.seg_index[segs] + t
-
-
-def _match_chunks(src: _Samples, dst: _Samples, radius: float, max_angle: float):
-    """Yield :class:`_Matches` for chunks of whole src strands (bounded memory), rows sorted.
-
-    Candidates are the ``K_CANDIDATES`` nearest segments (by midpoint); a point that finds no
-    match among them although more segments are in reach gets an exhaustive ball query.
-    """
-    n = len(src.points)
-    if n == 0 or len(dst.seg_a) == 0:
-        return
-    tree = cKDTree(0.5 * (dst.seg_a + dst.seg_b))
-    r = radius + 0.5 * dst.max_seg
-    k = min(K_CANDIDATES, len(dst.seg_a))
-    # chunk boundaries at strand starts, so no strand straddles two chunks
-    bounds = np.unique(np.r_[src.offsets[np.searchsorted(src.offsets, np.arange(0, n, CHUNK))], n])
-    for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
-        pts = src.points[lo:hi]
-        m = len(pts)
-        dist, idx = tree.query(pts, k=k, distance_upper_bound=r, workers=-1)
-        dist, idx = dist.reshape(m, k), idx.reshape(m, k)
-        valid = np.isfinite(dist)
-        rows = (np.broadcast_to(np.arange(m)[:, None], idx.shape)[valid] + lo).astype(np.int64)
-        segs = idx[valid].astype(np.int64)
-        mt = _Matches(src, dst, rows, segs)
-        if k < len(dst.seg_a):
-            found = np.zeros(m, bool)
-            found[rows[(mt.dist <= radius) & (mt.angle < max_angle)] - lo] = True
-            redo = np.flatnonzero(valid[:, -1] & ~found)
-            if redo.size:
-                extra = tree.query_ball_point(pts[redo], r, workers=-1)
-                lens = np.array([len(e) for e in extra])
-                if lens.sum():
-                    keep = ~np.isin(rows, redo + lo)
-                    rows = np.concatenate([rows[keep], np.repeat(redo + lo, lens)])
-                    segs = np.concatenate([segs[keep]] + [np.asarray(e, np.int64) for e in extra if len(e)])
-                    order = np.argsort(rows, kind="stable")
-                    mt = _Matches(src, dst, rows[order], segs[order])
-        yield mt
-
-
-def _first_per_row(rows, order_key):
-    """Index of the entry with the smallest ``order_key`` for each distinct value of ``rows``."""
-    if rows.size == 0:
-        return np.zeros(0, np.int64)
-    uniq, group = np.unique(rows, return_inverse=True)
-    return argmin_per_group(group.astype(np.int64), np.asarray(order_key, np.float64), uniq.size)
-
-
 def evaluate(
     pred: Strands,
     gt: Strands,
@@ -176,55 +109,46 @@ def evaluate(
     spacing: float | None = None,
 ) -> Evaluation:
     """Score ``pred`` against ``gt`` (both mm) at ``thresholds`` [(d mm, a deg), ...] or the
-    paper's preset for ``region``. ``spacing`` (mm) defaults to half the smallest d."""
-    if thresholds is None:
-        if region not in THRESHOLDS:
-            raise ValueError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
-        thresholds = THRESHOLDS[region]
-    thresholds = [(float(d), float(a)) for d, a in thresholds]
-    h = spacing or 0.5 * min(d for d, _ in thresholds)
+    paper's preset for ``region``. ``spacing`` (mm) defaults to the smallest d: distances are
+    exact point-to-segment distances, so the spacing only sets how finely lengths are counted."""
+    thresholds = _thresholds(thresholds, region)
+    h = spacing or min(d for d, _ in thresholds)
     ps, gs = _Samples(pred, h), _Samples(gt, h)
-    r = max(d for d, _ in thresholds)
-    a_max = max(a for _, a in thresholds)
+    d_arr = np.array([d for d, _ in thresholds])
+    a_arr = np.array([a for _, a in thresholds])
+    r = float(d_arr.max())
     nt = len(thresholds)
-
-    # GT -> pred: recall, and per (GT strand, pred strand) the number of GT points matched
     matched_g = np.zeros((nt, len(gs.points)), bool)
-    sc_pairs: list[list] = [[] for _ in range(nt)]
-    for mt in _match_chunks(gs, ps, r, a_max):
-        for i, (d, a) in enumerate(thresholds):
-            ok = (mt.dist <= d) & (mt.angle < a)
-            matched_g[i, mt.rows[ok]] = True
-            g, p, c, *_ = group_pairs(mt.rows, ok, mt.dst_strand, mt.dst_arc, mt.dist, gs.strand, False)
-            sc_pairs[i].append((g, p, c))
-
-    # pred -> GT: precision, and per (pred strand, GT strand) where its first/last point falls
     matched_p = np.zeros((nt, len(ps.points)), bool)
-    run_pairs: list[list] = [[] for _ in range(nt)]
-    for mt in _match_chunks(ps, gs, r, a_max):
-        for i, (d, a) in enumerate(thresholds):
-            ok = (mt.dist <= d) & (mt.angle < a)
-            matched_p[i, mt.rows[ok]] = True
-            run_pairs[i].append(group_pairs(mt.rows, ok, mt.dst_strand, mt.dst_arc, mt.dist, ps.strand, True))
-
+    best_pred = np.full((nt, gs.n_strands), -1, np.int64)
+    best_count = np.zeros((nt, gs.n_strands), np.int64)
+    forward = np.zeros((nt, gs.n_strands), bool)
+    judged = np.zeros((nt, gs.n_strands), bool)
+    if len(ps.seg_a) and len(gs.points):
+        _run(gs, ps, r, d_arr, a_arr, 0, best_pred, matched_g, best_pred, best_count, forward, judged)
+    if len(gs.seg_a) and len(ps.points):
+        _run(ps, gs, r, d_arr, a_arr, 1, best_pred, matched_p, best_pred, best_count, forward, judged)
     scores = []
     for i, (d, a) in enumerate(thresholds):
         precision = float(matched_p[i].mean()) if len(ps.points) else 0.0
         recall = float(matched_g[i].mean()) if len(gs.points) else 0.0
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-        best_pred = np.full(gs.n_strands, -1)
-        best = np.zeros(gs.n_strands)
-        if sc_pairs[i]:
-            g = np.concatenate([x[0] for x in sc_pairs[i]])
-            p = np.concatenate([x[1] for x in sc_pairs[i]])
-            c = np.concatenate([x[2] for x in sc_pairs[i]])
-            if g.size:
-                sel = _first_per_row(g, -c)  # the predicted strand covering most of each GT strand
-                best[g[sel]] = c[sel]
-                best_pred[g[sel]] = p[sel]
-        sc = float(np.mean(best / gs.counts)) if gs.n_strands else 0.0
-        root_acc = _root_accuracy(run_pairs[i], best_pred, gs)
+        sc = float(np.mean(best_count[i] / gs.counts)) if gs.n_strands else 0.0
+        ok = (best_pred[i] >= 0) & judged[i]
+        root_acc = float(forward[i][ok].mean()) if ok.any() else float("nan")
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root_acc))
+    return _evaluation(scores, pred, gt, h)
+
+
+def _thresholds(thresholds, region):
+    if thresholds is None:
+        if region not in THRESHOLDS:
+            raise ValueError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
+        thresholds = THRESHOLDS[region]
+    return [(float(d), float(a)) for d, a in thresholds]
+
+
+def _evaluation(scores, pred, gt, h) -> Evaluation:
     lp, lg = pred.arc_lengths(), gt.arc_lengths()
     return Evaluation(
         scores=scores,
@@ -237,23 +161,93 @@ def evaluate(
     )
 
 
-def _root_accuracy(run_pairs, best_pred, gs: _Samples) -> float:
-    """Fraction of GT strands whose best predicted strand runs from the GT root end: its first
-    matched point lies at a smaller GT arc parameter than its last."""
-    has = np.flatnonzero(best_pred >= 0)
-    if not has.size or not run_pairs:
-        return float("nan")
-    p, g, _, f, l, fa, la = (np.concatenate([x[j] for x in run_pairs]) for j in range(7))
-    want = best_pred[g] == p  # the run of each GT strand's best predicted strand on it
-    p, g, f, l, fa, la = p[want], g[want], f[want], l[want], fa[want], la[want]
-    forward = fa <= la
-    single = f == l  # one matched point: judge by the GT end it is nearer
-    forward = np.where(single, fa <= 0.5 * (gs.counts[g] - 1), forward)
-    judged = np.zeros(gs.n_strands, bool)
-    correct = np.zeros(gs.n_strands, bool)
-    judged[g] = True
-    correct[g] = forward
-    return float(np.mean(correct[has][judged[has]])) if judged[has].any() else float("nan")
+def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_count, forward, judged):
+    grid = SegmentGrid(dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, dst.seg_strand, dst.seg_index, r)
+    match_strands(
+        src.points,
+        src.tangents,
+        src.offsets,
+        grid.origin,
+        grid.cell,
+        grid.dims,
+        grid.cell_start,
+        grid.mid,
+        grid.reach,
+        grid.a,
+        grid.b,
+        grid.ta,
+        grid.tb,
+        grid.strand,
+        grid.index,
+        d_arr,
+        a_arr,
+        r,
+        mode,
+        best_pred,
+        dst.counts.astype(np.int64),
+        matched,
+        best_strand,
+        best_count,
+        forward,
+        judged,
+    )
+
+
+def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None, spacing=None) -> Evaluation:
+    """Plain all-pairs numpy version of :func:`evaluate`, for tests on small strand sets."""
+    thresholds = _thresholds(thresholds, region)
+    h = spacing or min(d for d, _ in thresholds)
+    ps, gs = _Samples(pred, h), _Samples(gt, h)
+
+    def pairs(src, dst):
+        rows = np.repeat(np.arange(len(src.points)), len(dst.seg_a))
+        segs = np.tile(np.arange(len(dst.seg_a)), len(src.points))
+        dist, t, ang = pair_geometry_reference(
+            src.points, src.tangents, dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, rows, segs
+        )
+        return rows, segs, dist, t, ang
+
+    g_rows, g_segs, g_dist, _, g_ang = pairs(gs, ps)
+    p_rows, p_segs, p_dist, p_t, p_ang = pairs(ps, gs)
+    scores = []
+    for d, a in thresholds:
+        okg = (g_dist <= d) & (g_ang < a)
+        okp = (p_dist <= d) & (p_ang < a)
+        recall = float(np.isin(np.arange(len(gs.points)), g_rows[okg]).mean()) if len(gs.points) else 0.0
+        precision = float(np.isin(np.arange(len(ps.points)), p_rows[okp]).mean()) if len(ps.points) else 0.0
+        f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+        best_pred = np.full(gs.n_strands, -1)
+        best = np.zeros(gs.n_strands)
+        fwd = np.zeros(gs.n_strands, bool)
+        judged = np.zeros(gs.n_strands, bool)
+        for g in range(gs.n_strands):
+            sel = okg & (gs.strand[g_rows] == g)
+            if not sel.any():
+                continue
+            pts_by_pred = {}
+            for row, ps_id in zip(g_rows[sel], ps.seg_strand[g_segs[sel]], strict=True):
+                pts_by_pred.setdefault(int(ps_id), set()).add(int(row))
+            p_best = max(pts_by_pred, key=lambda k: (len(pts_by_pred[k]), -k))
+            best[g], best_pred[g] = len(pts_by_pred[p_best]), p_best
+        sc = float(np.mean(best / gs.counts)) if gs.n_strands else 0.0
+        # root direction from the predicted strand's closest passing matches
+        for g in np.flatnonzero(best_pred >= 0):
+            p = best_pred[g]
+            runs = []
+            for i in range(ps.offsets[p], ps.offsets[p + 1]):
+                sel = np.flatnonzero(okp & (p_rows == i))
+                if not sel.size:
+                    continue
+                k = sel[np.argmin(p_dist[sel])]
+                if gs.seg_strand[p_segs[k]] == g:
+                    runs.append(gs.seg_index[p_segs[k]] + p_t[k])
+            if runs:
+                judged[g] = True
+                fwd[g] = runs[0] <= 0.5 * (gs.counts[g] - 1) if len(runs) == 1 else runs[0] <= runs[-1]
+        ok = (best_pred >= 0) & judged
+        root = float(fwd[ok].mean()) if ok.any() else float("nan")
+        scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root))
+    return _evaluation(scores, pred, gt, h)
 
 
 def _wasserstein(a, b) -> float:

@@ -45,6 +45,7 @@ class SynthConfig:
         azimuth_deg, elevation_deg: the spherical cap the cameras spread over.
         render: Mitsuba settings.
         overrides: extra GroomStyle field overrides.
+        only_views: render just these views of the rig (previews); default all.
     """
 
     groom: str = "eyebrow"
@@ -57,6 +58,7 @@ class SynthConfig:
     elevation_deg: tuple[float, float] = (-25.0, 35.0)
     render: RenderConfig = field(default_factory=RenderConfig)
     overrides: dict = field(default_factory=dict)
+    only_views: tuple[int, ...] | None = None
 
 
 def camera_rig(target, width_mm: float, cfg: SynthConfig) -> Cameras:
@@ -104,6 +106,8 @@ def synthesize(cfg: SynthConfig, progress=None) -> SynthCapture:
     t_groom = time.perf_counter() - t0
     target, width = REGION_FRAMING[cfg.groom]
     cams = camera_rig(target, width, cfg)
+    if cfg.only_views is not None:
+        cams = cams.subset(list(cfg.only_views))
     t1 = time.perf_counter()
     images = render_photographs(cams, skin, strands, eyes, cfg.render, progress)
     t_render = time.perf_counter() - t1

@@ -127,7 +127,8 @@ def gaussians_from_strands(
             b = rng.dirichlet([1, 1, 1], len(f))
             depth = rng.uniform(0.2, 2.0, (len(f), 1))
             pts = mesh.point_at(f, b) - mesh.normal_at(f, b) * depth
-            m = len(f)
+            pts = pts[MeshQuery(mesh).contains(pts)]  # thin parts (lids, ears) can be crossed
+            m = len(pts)
             parts.append(
                 (
                     pts,

@@ -253,8 +253,7 @@ def grow(
             w = 2 * np.pi / style.wave_period_mm
             wave = (style.wave_amplitude_mm * w * np.cos(w * arc + phase) * step)[:, None] * wave_axis
         pts[:, k] = pts[:, k - 1] + d * step[:, None] + wave
-        if k % 4 == 0 or k == n_max - 1:
-            _push_out(pts[:, k], q, min_clearance=0.15)
+        _push_out(pts[:, k], q, min_clearance=0.15)
     counts = steps + 1
     keep = np.arange(n_max)[None, :] < counts[:, None]
     points = pts[keep]

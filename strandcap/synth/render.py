@@ -31,7 +31,7 @@ class RenderConfig:
         spp: samples per pixel (16 for captures, 2-4 for tests).
         max_depth: path length; hair needs several bounces to look like hair.
         skin_color: linear RGB base colour of the skin.
-        eumelanin, pheomelanin: hair pigment (Mitsuba ``hair`` BSDF), ~1.3 / 0.2 dark brown.
+        eumelanin, pheomelanin: hair pigment (Mitsuba ``hair`` BSDF); 3 / 0.3 is dark brown.
         light: radiance of the uniform environment light.
         variant: Mitsuba variant; ``scalar_rgb`` runs everywhere on the CPU.
     """
@@ -39,8 +39,8 @@ class RenderConfig:
     spp: int = 16
     max_depth: int = 8
     skin_color: tuple[float, float, float] = (0.62, 0.42, 0.33)
-    eumelanin: float = 1.3
-    pheomelanin: float = 0.2
+    eumelanin: float = 3.0
+    pheomelanin: float = 0.3
     light: float = 1.0
     variant: str = "scalar_rgb"
 

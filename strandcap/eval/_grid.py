@@ -1,0 +1,304 @@
+"""Exact neighbour matching of strand samples against strand segments on a uniform grid
+(numba, parallel over source strands), with per-strand reductions done in the same pass.
+
+For every source point, every destination segment within ``radius`` is examined (no k-nearest
+truncation), so precision, recall, SC and root accuracy are exact.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+#: Upper bound on grid cells (the cell size grows past the radius to stay below it).
+MAX_CELLS = 1 << 25
+#: Distinct partner strands tracked per source strand (more are ignored for SC/root accuracy).
+MAP_CAP = 8192
+
+
+class SegmentGrid:
+    """Destination segments bucketed by the cell of their midpoint.
+
+    Attributes are reordered copies of the segment arrays plus ``cell_start`` (n_cells + 1,);
+    cells are half the reach wide, so a query visits the 5^3 cells around it, culled by distance.
+    """
+
+    def __init__(self, seg_a, seg_b, seg_ta, seg_tb, seg_strand, seg_index, radius: float):
+        mid = 0.5 * (seg_a + seg_b)
+        max_half = 0.5 * float(np.max(np.linalg.norm(seg_b - seg_a, axis=1))) if len(seg_a) else 0.0
+        self.reach = radius + max_half  # a segment within radius has its midpoint within reach
+        lo = mid.min(0) - 1e-6 if len(mid) else np.zeros(3)
+        hi = mid.max(0) + 1e-6 if len(mid) else np.ones(3)
+        cell = max(0.5 * self.reach, 1e-6)  # cells of half the reach: a 5^3 neighbourhood
+        while np.prod(np.ceil((hi - lo) / cell) + 1) > MAX_CELLS:
+            cell *= 1.5
+        self.origin, self.cell = lo, cell
+        self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
+        ijk = np.floor((mid - lo) / cell).astype(np.int64)
+        key = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
+        order = np.argsort(key, kind="stable")
+        n_cells = int(np.prod(self.dims))
+        counts = np.bincount(key, minlength=n_cells)
+        self.cell_start = np.zeros(n_cells + 1, np.int64)
+        np.cumsum(counts, out=self.cell_start[1:])
+        self.a, self.b = seg_a[order], seg_b[order]
+        self.mid = mid[order]
+        self.ta, self.tb = seg_ta[order], seg_tb[order]
+        self.strand = seg_strand[order].astype(np.int64)
+        self.index = seg_index[order].astype(np.float64)
+
+
+@numba.njit(parallel=True, cache=True)
+def match_strands(
+    pts,
+    tans,
+    src_offsets,
+    origin,
+    cell,
+    dims,
+    cell_start,
+    mid,
+    reach,
+    a,
+    b,
+    ta,
+    tb,
+    dst_strand,
+    dst_index,
+    dists,
+    angles,
+    radius,
+    mode,
+    best_pred,
+    dst_counts,
+    matched,
+    best_strand,
+    best_count,
+    forward,
+    judged,
+):
+    """Match every source point to destination segments and reduce per source strand.
+
+    mode 0 (GT -> pred): ``best_strand[t, s]``/``best_count[t, s]``: the destination strand that
+    matches the most points of source strand s at threshold t.
+    mode 1 (pred -> GT): for each GT strand g whose ``best_pred[t, g]`` is this source strand,
+    ``forward[t, g]``: the source strand's first matched point lies at a smaller arc parameter
+    of g than its last (its closest matches); ``judged[t, g]`` marks it computed.
+    ``matched[t, i]`` flags source points matched at threshold t in both modes.
+    """
+    nt = dists.shape[0]
+    n_strands = src_offsets.shape[0] - 1
+    n_blocks = min(n_strands, 64)
+    n_dst = dst_counts.shape[0]
+    cap = min(MAP_CAP, n_dst)
+    for blk in numba.prange(n_blocks):
+        # per-block scratch, reused for every strand of the block
+        keys = np.empty(cap, np.int64)
+        cnt = np.zeros((nt, cap), np.int64)
+        f_pos = np.full((nt, cap), -1, np.int64)
+        l_pos = np.full((nt, cap), -1, np.int64)
+        f_arc = np.zeros((nt, cap))
+        l_arc = np.zeros((nt, cap))
+        pt_strands = np.empty((nt, 256), np.int64)  # distinct passing strands at one point
+        slot = np.full(n_dst, -1, np.int64)  # dst strand -> its entry in keys (dense map)
+        stamp = np.full((nt, n_dst), -1, np.int64)  # last src point that matched dst strand
+        n_pt = np.zeros(nt, np.int64)
+        best_d = np.empty(nt)
+        best_s = np.empty(nt, np.int64)
+        best_arc = np.empty(nt)
+        for s in range(blk, n_strands, n_blocks):
+            _strand(
+                s,
+                pts,
+                tans,
+                src_offsets,
+                origin,
+                cell,
+                dims,
+                cell_start,
+                mid,
+                reach,
+                a,
+                b,
+                ta,
+                tb,
+                dst_strand,
+                dst_index,
+                dists,
+                angles,
+                radius,
+                mode,
+                best_pred,
+                dst_counts,
+                matched,
+                best_strand,
+                best_count,
+                forward,
+                judged,
+                keys,
+                cnt,
+                f_pos,
+                l_pos,
+                f_arc,
+                l_arc,
+                pt_strands,
+                n_pt,
+                best_d,
+                best_s,
+                best_arc,
+                slot,
+                stamp,
+            )
+
+
+@numba.njit(cache=True)
+def _strand(
+    s,
+    pts,
+    tans,
+    src_offsets,
+    origin,
+    cell,
+    dims,
+    cell_start,
+    mid,
+    reach,
+    a,
+    b,
+    ta,
+    tb,
+    dst_strand,
+    dst_index,
+    dists,
+    angles,
+    radius,
+    mode,
+    best_pred,
+    dst_counts,
+    matched,
+    best_strand,
+    best_count,
+    forward,
+    judged,
+    keys,
+    cnt,
+    f_pos,
+    l_pos,
+    f_arc,
+    l_arc,
+    pt_strands,
+    n_pt,
+    best_d,
+    best_s,
+    best_arc,
+    slot,
+    stamp,
+):
+    nt = dists.shape[0]
+    cap = keys.shape[0]
+    n_keys = 0
+    radius2 = radius * radius
+    dists2 = dists * dists
+    # angle < a  <=>  |cos| > cos(a); compare cosines, no arccos per pair
+    cos_max = np.cos(np.radians(angles))
+    for i in range(src_offsets[s], src_offsets[s + 1]):
+        n_pt[:] = 0
+        best_d[:] = np.inf
+        best_s[:] = -1
+        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+        sx, sy, sz = tans[i, 0], tans[i, 1], tans[i, 2]
+        sn = np.sqrt(sx * sx + sy * sy + sz * sz)
+        ci = int((px - origin[0]) / cell)
+        cj = int((py - origin[1]) / cell)
+        ck = int((pz - origin[2]) / cell)
+        ox, oy, oz = origin[0], origin[1], origin[2]
+        reach2 = reach * reach
+        for di in range(max(ci - 2, 0), min(ci + 3, dims[0])):
+            bx0 = ox + di * cell
+            ddx = max(bx0 - px, 0.0, px - (bx0 + cell))
+            for dj in range(max(cj - 2, 0), min(cj + 3, dims[1])):
+                by0 = oy + dj * cell
+                ddy = max(by0 - py, 0.0, py - (by0 + cell))
+                for dk in range(max(ck - 2, 0), min(ck + 3, dims[2])):
+                    bz0 = oz + dk * cell
+                    ddz = max(bz0 - pz, 0.0, pz - (bz0 + cell))
+                    if ddx * ddx + ddy * ddy + ddz * ddz > reach2:
+                        continue  # this cell's midpoints are all out of reach
+                    c = (di * dims[1] + dj) * dims[2] + dk
+                    for j in range(cell_start[c], cell_start[c + 1]):
+                        mx, my, mz = mid[j, 0] - px, mid[j, 1] - py, mid[j, 2] - pz
+                        if mx * mx + my * my + mz * mz > reach2:
+                            continue
+                        abx, aby, abz = b[j, 0] - a[j, 0], b[j, 1] - a[j, 1], b[j, 2] - a[j, 2]
+                        qx, qy, qz = px - a[j, 0], py - a[j, 1], pz - a[j, 2]
+                        den = abx * abx + aby * aby + abz * abz
+                        t = 0.0
+                        if den > 0:
+                            t = min(max((qx * abx + qy * aby + qz * abz) / den, 0.0), 1.0)
+                        ex, ey, ez = qx - t * abx, qy - t * aby, qz - t * abz
+                        d2 = ex * ex + ey * ey + ez * ez
+                        if d2 > radius2:
+                            continue
+                        tx = ta[j, 0] * (1 - t) + tb[j, 0] * t
+                        ty = ta[j, 1] * (1 - t) + tb[j, 1] * t
+                        tz = ta[j, 2] * (1 - t) + tb[j, 2] * t
+                        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+                        cs = 1.0  # a one-point strand has no tangent: match on distance alone
+                        if sn > 0 and tn > 0:
+                            cs = abs(sx * tx + sy * ty + sz * tz) / (sn * tn)
+                        g = dst_strand[j]
+                        for th in range(nt):
+                            if d2 <= dists2[th] and cs > cos_max[th]:
+                                matched[th, i] = True
+                                if mode == 0:
+                                    if stamp[th, g] != i and n_pt[th] < pt_strands.shape[1]:
+                                        stamp[th, g] = i  # first match of strand g at point i
+                                        pt_strands[th, n_pt[th]] = g
+                                        n_pt[th] += 1
+                                elif d2 < best_d[th]:
+                                    best_d[th] = d2
+                                    best_s[th] = g
+                                    best_arc[th] = dst_index[j] + t
+        # fold this point into the strand's map
+        for th in range(nt):
+            m = n_pt[th] if mode == 0 else (1 if best_s[th] >= 0 else 0)
+            for q in range(m):
+                g = pt_strands[th, q] if mode == 0 else best_s[th]
+                k = slot[g]
+                if k < 0:
+                    if n_keys == cap:
+                        continue  # more than MAP_CAP partner strands: ignore the rest
+                    slot[g] = n_keys
+                    keys[n_keys] = g
+                    k = n_keys
+                    n_keys += 1
+                    for t2 in range(nt):
+                        cnt[t2, k] = 0
+                        f_pos[t2, k] = -1
+                cnt[th, k] += 1
+                if mode == 1:
+                    if f_pos[th, k] < 0:
+                        f_pos[th, k] = i
+                        f_arc[th, k] = best_arc[th]
+                    l_pos[th, k] = i
+                    l_arc[th, k] = best_arc[th]
+    for k in range(n_keys):
+        slot[keys[k]] = -1  # leave the dense map empty for the block's next strand
+    for th in range(nt):
+        if mode == 0:
+            bk, bc = -1, 0
+            for k in range(n_keys):
+                if cnt[th, k] > bc:
+                    bc = cnt[th, k]
+                    bk = keys[k]
+            best_strand[th, s] = bk
+            best_count[th, s] = bc
+        else:
+            for k in range(n_keys):
+                g = keys[k]
+                if cnt[th, k] > 0 and best_pred[th, g] == s:
+                    judged[th, g] = True
+                    if f_pos[th, k] == l_pos[th, k]:
+                        forward[th, g] = f_arc[th, k] <= 0.5 * (dst_counts[g] - 1)
+                    else:
+                        forward[th, g] = f_arc[th, k] <= l_arc[th, k]
