@@ -41,9 +41,10 @@ class SegmentGrid:
         counts = np.bincount(key, minlength=n_cells)
         self.cell_start = np.zeros(n_cells + 1, np.int64)
         np.cumsum(counts, out=self.cell_start[1:])
-        self.a, self.b = seg_a[order], seg_b[order]
-        self.mid = mid[order]
-        self.ta, self.tb = seg_ta[order], seg_tb[order]
+        # one 64-byte row per segment: midpoint, start, direction, end tangents, |b - a|^2
+        ab = seg_b - seg_a
+        packed = np.concatenate([mid, seg_a, ab, seg_ta, seg_tb, np.sum(ab * ab, 1, keepdims=True)], 1)
+        self.packed = np.ascontiguousarray(packed[order], dtype=np.float32)
         self.strand = seg_strand[order].astype(np.int64)
         self.index = seg_index[order].astype(np.float64)
 
@@ -57,12 +58,8 @@ def match_strands(
     cell,
     dims,
     cell_start,
-    mid,
+    packed,
     reach,
-    a,
-    b,
-    ta,
-    tb,
     dst_strand,
     dst_index,
     dists,
@@ -116,12 +113,8 @@ def match_strands(
                 cell,
                 dims,
                 cell_start,
-                mid,
+                packed,
                 reach,
-                a,
-                b,
-                ta,
-                tb,
                 dst_strand,
                 dst_index,
                 dists,
@@ -161,12 +154,8 @@ def _strand(
     cell,
     dims,
     cell_start,
-    mid,
+    packed,
     reach,
-    a,
-    b,
-    ta,
-    tb,
     dst_strand,
     dst_index,
     dists,
@@ -226,12 +215,12 @@ def _strand(
                         continue  # this cell's midpoints are all out of reach
                     c = (di * dims[1] + dj) * dims[2] + dk
                     for j in range(cell_start[c], cell_start[c + 1]):
-                        mx, my, mz = mid[j, 0] - px, mid[j, 1] - py, mid[j, 2] - pz
+                        mx, my, mz = packed[j, 0] - px, packed[j, 1] - py, packed[j, 2] - pz
                         if mx * mx + my * my + mz * mz > reach2:
                             continue
-                        abx, aby, abz = b[j, 0] - a[j, 0], b[j, 1] - a[j, 1], b[j, 2] - a[j, 2]
-                        qx, qy, qz = px - a[j, 0], py - a[j, 1], pz - a[j, 2]
-                        den = abx * abx + aby * aby + abz * abz
+                        abx, aby, abz = packed[j, 6], packed[j, 7], packed[j, 8]
+                        qx, qy, qz = px - packed[j, 3], py - packed[j, 4], pz - packed[j, 5]
+                        den = packed[j, 15]
                         t = 0.0
                         if den > 0:
                             t = min(max((qx * abx + qy * aby + qz * abz) / den, 0.0), 1.0)
@@ -239,9 +228,9 @@ def _strand(
                         d2 = ex * ex + ey * ey + ez * ez
                         if d2 > radius2:
                             continue
-                        tx = ta[j, 0] * (1 - t) + tb[j, 0] * t
-                        ty = ta[j, 1] * (1 - t) + tb[j, 1] * t
-                        tz = ta[j, 2] * (1 - t) + tb[j, 2] * t
+                        tx = packed[j, 9] * (1 - t) + packed[j, 12] * t
+                        ty = packed[j, 10] * (1 - t) + packed[j, 13] * t
+                        tz = packed[j, 11] * (1 - t) + packed[j, 14] * t
                         tn = np.sqrt(tx * tx + ty * ty + tz * tz)
                         cs = 1.0  # a one-point strand has no tangent: match on distance alone
                         if sn > 0 and tn > 0:
