@@ -41,12 +41,12 @@ def regions_picture(path: Path) -> None:
     # legend swatches
     import cv2
 
-    legend = np.ones((400, 220, 3), np.float32)
+    legend = np.full((400, 220, 3), 255, np.uint8)
     for i, name in enumerate(PARTS[:12]):
         y = 20 + i * 30
-        legend[y : y + 20, 10:40] = pal[i]
+        legend[y : y + 20, 10:40] = (pal[i] * 255).astype(np.uint8)
         cv2.putText(legend, name, (50, y + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    write_image(path, np.concatenate(imgs + [legend], 1))
+    write_image(path, np.concatenate(imgs + [legend.astype(np.float32) / 255], 1))
 
 
 def groom_picture(groom: str, res: int, spp: int, path: Path) -> dict:

@@ -16,6 +16,22 @@ MAX_CELLS = 1 << 25
 MAP_CAP = 8192
 
 
+@numba.njit(cache=True)
+def _counting_sort(key, n_cells):
+    """Stable order of ``key`` and the start of every cell: O(N + cells), no comparison sort."""
+    start = np.zeros(n_cells + 1, np.int64)
+    for k in key:
+        start[k + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(key.shape[0], np.int64)
+    for i in range(key.shape[0]):
+        order[fill[key[i]]] = i
+        fill[key[i]] += 1
+    return order, start
+
+
 class SegmentGrid:
     """Destination segments bucketed by the cell of their midpoint.
 
@@ -36,11 +52,8 @@ class SegmentGrid:
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
         ijk = np.floor((mid - lo) / cell).astype(np.int64)
         key = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
-        order = np.argsort(key, kind="stable")
         n_cells = int(np.prod(self.dims))
-        counts = np.bincount(key, minlength=n_cells)
-        self.cell_start = np.zeros(n_cells + 1, np.int64)
-        np.cumsum(counts, out=self.cell_start[1:])
+        order, self.cell_start = _counting_sort(key, n_cells)
         # one 64-byte row per segment: midpoint, start, direction, end tangents, |b - a|^2
         ab = seg_b - seg_a
         packed = np.concatenate([mid, seg_a, ab, seg_ta, seg_tb, np.sum(ab * ab, 1, keepdims=True)], 1)

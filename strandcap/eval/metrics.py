@@ -1,7 +1,7 @@
 """Strand reconstruction metrics (paper section 4, Table 2; DESIGN.md "Evaluation").
 
-Both strand sets are resampled at a uniform spacing ``h`` (the smallest distance threshold by
-default). A point *matches* the other set when some segment of the other set lies within
+Both strand sets are resampled at a uniform spacing equal to the distance threshold being
+evaluated (or a given ``spacing``). A point *matches* the other set when some segment of the other set lies within
 ``d`` mm of it (exact point-to-segment distance, so the spacing does not bias distances) with an
 undirected tangent angle below ``a`` degrees.
 
@@ -109,10 +109,23 @@ def evaluate(
     spacing: float | None = None,
 ) -> Evaluation:
     """Score ``pred`` against ``gt`` (both mm) at ``thresholds`` [(d mm, a deg), ...] or the
-    paper's preset for ``region``. ``spacing`` (mm) defaults to the smallest d: distances are
-    exact point-to-segment distances, so the spacing only sets how finely lengths are counted."""
+    paper's preset for ``region``. Each distance d is evaluated on strands resampled at spacing
+    d (or ``spacing`` if given): distances are exact point-to-segment distances, so the spacing
+    only sets how finely lengths are counted."""
     thresholds = _thresholds(thresholds, region)
-    h = spacing or min(d for d, _ in thresholds)
+    # Each distance is evaluated on strands sampled at that distance (or at ``spacing``): matching
+    # uses exact point-to-segment distances, so finer sampling only refines the length counts.
+    results: dict[tuple[float, float], ThresholdScore] = {}
+    for d_group in sorted({d for d, _ in thresholds}):
+        group = [(d, a) for d, a in thresholds if d == d_group]
+        for sc in _evaluate_group(pred, gt, group, spacing or d_group):
+            results[(sc.distance_mm, sc.angle_deg)] = sc
+    scores = [results[t] for t in thresholds]
+    return _evaluation(scores, pred, gt, spacing or min(d for d, _ in thresholds))
+
+
+def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float) -> list[ThresholdScore]:
+    """Scores for thresholds sharing one sampling spacing ``h``."""
     ps, gs = _Samples(pred, h), _Samples(gt, h)
     d_arr = np.array([d for d, _ in thresholds])
     a_arr = np.array([a for _, a in thresholds])
@@ -137,7 +150,7 @@ def evaluate(
         ok = (best_pred[i] >= 0) & judged[i]
         root_acc = float(forward[i][ok].mean()) if ok.any() else float("nan")
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root_acc))
-    return _evaluation(scores, pred, gt, h)
+    return scores
 
 
 def _thresholds(thresholds, region):

@@ -68,7 +68,7 @@ STYLES: dict[str, GroomStyle] = {
         (8.0, 18.0),
         curl_per_mm=0.06,
         noise=0.03,
-        width_mm=0.06,
+        width_mm=0.075,
     ),
     "eyelash": GroomStyle(
         "eyelash",
@@ -79,7 +79,7 @@ STYLES: dict[str, GroomStyle] = {
         (0.0, 0.0),
         curl_per_mm=-0.12,
         noise=0.02,
-        width_mm=0.05,
+        width_mm=0.1,
     ),
     "mustache": GroomStyle(
         "mustache",
