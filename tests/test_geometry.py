@@ -95,3 +95,20 @@ def test_root_frames_are_orthonormal_and_follow_uv():
     nouv = HeadMesh(mesh.vertices, mesh.faces)
     g = root_frames(nouv, faces, bary)
     np.testing.assert_allclose(np.linalg.det(g), 1.0, atol=1e-9)
+
+
+def test_compiled_resampling_matches_the_numpy_reference():
+    from helpers import random_strands
+
+    from strandcap.core import polyline
+    from strandcap.geometry.curves import resample_spacing
+
+    s = random_strands(40, seed=4, attributes=False)
+    one = np.zeros((1, 3))
+    pts = np.concatenate([s.points, one])
+    offsets = np.concatenate([s.offsets, [s.offsets[-1] + 1]])
+    for h in (0.05, 0.3, 2.0):
+        fast_p, fast_o = resample_spacing(pts, offsets, h)
+        ref_p, ref_o = polyline.resample_spacing(pts.astype(np.float64), offsets, h)
+        np.testing.assert_array_equal(fast_o, ref_o)
+        np.testing.assert_allclose(fast_p, ref_p, atol=1e-9)

@@ -16,50 +16,90 @@ MAX_CELLS = 1 << 25
 MAP_CAP = 8192
 
 
-@numba.njit(cache=True)
-def _counting_sort(key, n_cells):
-    """Stable order of ``key`` and the start of every cell: O(N + cells), no comparison sort."""
-    start = np.zeros(n_cells + 1, np.int64)
-    for k in key:
-        start[k + 1] += 1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(key.shape[0], np.int64)
-    for i in range(key.shape[0]):
-        order[fill[key[i]]] = i
-        fill[key[i]] += 1
-    return order, start
-
-
 class SegmentGrid:
     """Destination segments bucketed by the cell of their midpoint.
 
     Attributes are reordered copies of the segment arrays plus ``cell_start`` (n_cells + 1,);
-    cells are half the reach wide, so a query visits the 5^3 cells around it, culled by distance.
+    cells are as wide as the reach, so a query visits the 3^3 cells around it, culled by distance.
     """
 
     def __init__(self, seg_a, seg_b, seg_ta, seg_tb, seg_strand, seg_index, radius: float):
-        mid = 0.5 * (seg_a + seg_b)
-        max_half = 0.5 * float(np.max(np.linalg.norm(seg_b - seg_a, axis=1))) if len(seg_a) else 0.0
-        self.reach = radius + max_half  # a segment within radius has its midpoint within reach
-        lo = mid.min(0) - 1e-6 if len(mid) else np.zeros(3)
-        hi = mid.max(0) + 1e-6 if len(mid) else np.ones(3)
-        cell = max(0.5 * self.reach, 1e-6)  # cells of half the reach: a 5^3 neighbourhood
+        n = len(seg_a)
+        lo, hi, max_len = _bounds(seg_a, seg_b) if n else (np.zeros(3), np.ones(3), 0.0)
+        self.reach = radius + 0.5 * max_len  # a segment within radius has its midpoint in reach
+        cell = max(self.reach, 1e-6)  # cells as wide as the reach: a 3^3 neighbourhood
         while np.prod(np.ceil((hi - lo) / cell) + 1) > MAX_CELLS:
             cell *= 1.5
         self.origin, self.cell = lo, cell
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
-        ijk = np.floor((mid - lo) / cell).astype(np.int64)
-        key = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
-        n_cells = int(np.prod(self.dims))
-        order, self.cell_start = _counting_sort(key, n_cells)
-        # one 64-byte row per segment: midpoint, start, direction, end tangents, |b - a|^2
-        ab = seg_b - seg_a
-        packed = np.concatenate([mid, seg_a, ab, seg_ta, seg_tb, np.sum(ab * ab, 1, keepdims=True)], 1)
-        self.packed = np.ascontiguousarray(packed[order], dtype=np.float32)
-        self.strand = seg_strand[order].astype(np.int64)
-        self.index = seg_index[order].astype(np.float64)
+        self.packed, self.strand, self.index, self.cell_start = _build(
+            seg_a,
+            seg_b,
+            seg_ta,
+            seg_tb,
+            seg_strand.astype(np.int64),
+            seg_index.astype(np.float64),
+            lo,
+            cell,
+            self.dims,
+        )
+
+
+@numba.njit(cache=True)
+def _bounds(a, b):
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    max_len = 0.0
+    for i in range(a.shape[0]):
+        d2 = 0.0
+        for c in range(3):
+            m = 0.5 * (a[i, c] + b[i, c])
+            lo[c] = min(lo[c], m)
+            hi[c] = max(hi[c], m)
+            d2 += (b[i, c] - a[i, c]) ** 2
+        max_len = max(max_len, np.sqrt(d2))
+    return lo - 1e-6, hi + 1e-6, max_len
+
+
+@numba.njit(cache=True)
+def _build(a, b, ta, tb, strand, index, lo, cell, dims):
+    """Counting sort of segments by cell, packed into one float32 row of 16 per segment:
+    strand id, arc index, -, start, direction, start/end tangents, squared length."""
+    n = a.shape[0]
+    n_cells = dims[0] * dims[1] * dims[2]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        ci = int((0.5 * (a[i, 0] + b[i, 0]) - lo[0]) / cell)
+        cj = int((0.5 * (a[i, 1] + b[i, 1]) - lo[1]) / cell)
+        ck = int((0.5 * (a[i, 2] + b[i, 2]) - lo[2]) / cell)
+        key[i] = (ci * dims[1] + cj) * dims[2] + ck
+    start = np.zeros(n_cells + 1, np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    packed = np.empty((n, 16), np.float32)
+    out_strand = np.empty(n, np.int64)
+    out_index = np.empty(n)
+    for i in range(n):
+        j = fill[key[i]]
+        fill[key[i]] += 1
+        sq = 0.0
+        for c in range(3):
+            packed[j, 3 + c] = a[i, c]
+            packed[j, 6 + c] = b[i, c] - a[i, c]
+            packed[j, 9 + c] = ta[i, c]
+            packed[j, 12 + c] = tb[i, c]
+            sq += (b[i, c] - a[i, c]) ** 2
+        packed[j, 15] = sq
+        # ids ride in the same cache line (exact in float32 below 2^24)
+        packed[j, 0] = strand[i]
+        packed[j, 1] = index[i]
+        packed[j, 2] = 0.0
+        out_strand[j] = strand[i]
+        out_index[j] = index[i]
+    return packed, out_strand, out_index, start
 
 
 @numba.njit(parallel=True, cache=True)
@@ -116,7 +156,8 @@ def match_strands(
         best_d = np.empty(nt)
         best_s = np.empty(nt, np.int64)
         best_arc = np.empty(nt)
-        for s in range(blk, n_strands, n_blocks):
+        # contiguous strand ranges per block: neighbouring strands share grid cells in cache
+        for s in range(blk * n_strands // n_blocks, (blk + 1) * n_strands // n_blocks):
             _strand(
                 s,
                 pts,
@@ -203,32 +244,35 @@ def _strand(
     dists2 = dists * dists
     # angle < a  <=>  |cos| > cos(a); compare cosines, no arccos per pair
     cos_max = np.cos(np.radians(angles))
+    cos2 = cos_max * cos_max
     for i in range(src_offsets[s], src_offsets[s + 1]):
         n_pt[:] = 0
         best_d[:] = np.inf
         best_s[:] = -1
         px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
         sx, sy, sz = tans[i, 0], tans[i, 1], tans[i, 2]
-        sn = np.sqrt(sx * sx + sy * sy + sz * sz)
+        sn2 = sx * sx + sy * sy + sz * sz
         ci = int((px - origin[0]) / cell)
         cj = int((py - origin[1]) / cell)
         ck = int((pz - origin[2]) / cell)
         ox, oy, oz = origin[0], origin[1], origin[2]
         reach2 = reach * reach
-        for di in range(max(ci - 2, 0), min(ci + 3, dims[0])):
+        for di in range(max(ci - 1, 0), min(ci + 2, dims[0])):
             bx0 = ox + di * cell
             ddx = max(bx0 - px, 0.0, px - (bx0 + cell))
-            for dj in range(max(cj - 2, 0), min(cj + 3, dims[1])):
+            for dj in range(max(cj - 1, 0), min(cj + 2, dims[1])):
                 by0 = oy + dj * cell
                 ddy = max(by0 - py, 0.0, py - (by0 + cell))
-                for dk in range(max(ck - 2, 0), min(ck + 3, dims[2])):
+                for dk in range(max(ck - 1, 0), min(ck + 2, dims[2])):
                     bz0 = oz + dk * cell
                     ddz = max(bz0 - pz, 0.0, pz - (bz0 + cell))
                     if ddx * ddx + ddy * ddy + ddz * ddz > reach2:
                         continue  # this cell's midpoints are all out of reach
                     c = (di * dims[1] + dj) * dims[2] + dk
                     for j in range(cell_start[c], cell_start[c + 1]):
-                        mx, my, mz = packed[j, 0] - px, packed[j, 1] - py, packed[j, 2] - pz
+                        mx = packed[j, 3] + 0.5 * packed[j, 6] - px
+                        my = packed[j, 4] + 0.5 * packed[j, 7] - py
+                        mz = packed[j, 5] + 0.5 * packed[j, 8] - pz
                         if mx * mx + my * my + mz * mz > reach2:
                             continue
                         abx, aby, abz = packed[j, 6], packed[j, 7], packed[j, 8]
@@ -244,13 +288,16 @@ def _strand(
                         tx = packed[j, 9] * (1 - t) + packed[j, 12] * t
                         ty = packed[j, 10] * (1 - t) + packed[j, 13] * t
                         tz = packed[j, 11] * (1 - t) + packed[j, 14] * t
-                        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
-                        cs = 1.0  # a one-point strand has no tangent: match on distance alone
-                        if sn > 0 and tn > 0:
-                            cs = abs(sx * tx + sy * ty + sz * tz) / (sn * tn)
-                        g = dst_strand[j]
+                        tn2 = tx * tx + ty * ty + tz * tz
+                        dot = sx * tx + sy * ty + sz * tz
+                        # a one-point strand has no tangent: it matches on distance alone
+                        no_tan = sn2 == 0.0 or tn2 == 0.0
+                        dd, nn = dot * dot, sn2 * tn2
+                        g = int(packed[j, 0])
                         for th in range(nt):
-                            if d2 <= dists2[th] and cs > cos_max[th]:
+                            # |cos| > c  <=>  dot^2 > c^2 |s|^2 |t|^2  (c >= 0), no sqrt per pair
+                            ang_ok = no_tan or cos_max[th] < 0 or dd > cos2[th] * nn
+                            if d2 <= dists2[th] and ang_ok:
                                 matched[th, i] = True
                                 if mode == 0:
                                     if stamp[th, g] != i and n_pt[th] < pt_strands.shape[1]:
@@ -260,7 +307,7 @@ def _strand(
                                 elif d2 < best_d[th]:
                                     best_d[th] = d2
                                     best_s[th] = g
-                                    best_arc[th] = dst_index[j] + t
+                                    best_arc[th] = packed[j, 1] + t
         # fold this point into the strand's map
         for th in range(nt):
             m = n_pt[th] if mode == 0 else (1 if best_s[th] >= 0 else 0)

@@ -1,9 +1,9 @@
 """Strand reconstruction metrics (paper section 4, Table 2; DESIGN.md "Evaluation").
 
 Both strand sets are resampled at a uniform spacing equal to the distance threshold being
-evaluated (or a given ``spacing``). A point *matches* the other set when some segment of the other set lies within
-``d`` mm of it (exact point-to-segment distance, so the spacing does not bias distances) with an
-undirected tangent angle below ``a`` degrees.
+evaluated (or a given ``spacing``). A point *matches* the other set when some segment of the
+other set lies within ``d`` mm of it (exact point-to-segment distance, so the spacing does
+not bias distances) with an undirected tangent angle below ``a`` degrees.
 
 - precision: fraction of predicted points that match ground truth;
 - recall: fraction of ground-truth points that match the prediction; F1 = 2PR / (P + R);
@@ -29,9 +29,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from strandcap.core import Strands
+from strandcap.core import Strands, polyline
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
+from strandcap.geometry.curves import resample_spacing
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
 THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
@@ -77,28 +78,22 @@ class _Samples:
     """Uniformly resampled strands: points, tangents, strand ids, arc parameter, segments."""
 
     def __init__(self, strands: Strands, spacing: float):
-        s = strands.resample(spacing=spacing)
-        self.points = s.points.astype(np.float64)
-        self.offsets = s.offsets
-        counts = s.counts
-        self.strand = np.repeat(np.arange(s.n_strands), counts)
-        self.tangents = s.tangents().astype(np.float64)
-        self.index_in_strand = np.arange(len(self.points)) - s.offsets[:-1][self.strand]
+        self.points, self.offsets = resample_spacing(strands.points, strands.offsets, spacing)
+        self.counts = np.diff(self.offsets)
+        self.n_strands = len(self.counts)
+        self.strand = np.repeat(np.arange(self.n_strands), self.counts)
+        self.tangents = polyline.tangents(self.points, self.offsets)
+        self.index_in_strand = np.arange(len(self.points)) - self.offsets[:-1][self.strand]
         # segments start at every point that is not a strand's last point
         last = np.zeros(len(self.points), bool)
-        last[s.offsets[1:] - 1] = True
+        last[self.offsets[1:] - 1] = True
         seg0 = np.flatnonzero(~last)
         self.seg_a = self.points[seg0]
         self.seg_b = self.points[seg0 + 1]
         self.seg_strand = self.strand[seg0]
         self.seg_index = self.index_in_strand[seg0]  # arc parameter in sample steps
-        n = np.linalg.norm(self.seg_b - self.seg_a, axis=1, keepdims=True)
         self.seg_ta = self.tangents[seg0]
         self.seg_tb = self.tangents[seg0 + 1]
-        self.n_strands = s.n_strands
-        self.counts = counts
-        self.max_seg = float(n.max()) if len(n) else 0.0
-        self.single = np.flatnonzero(counts == 1)  # one-point strands: matched as points
 
 
 def evaluate(
@@ -174,7 +169,14 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
     )
 
 
+def _check_float32_ids(samples) -> None:
+    """Strand ids and sample indices travel as float32 in the matcher: exact below 2^24."""
+    if samples.n_strands >= 1 << 24 or (samples.n_strands and samples.counts.max() >= 1 << 24):
+        raise ValueError("evaluate supports at most 2^24 strands and 2^24 samples per strand")
+
+
 def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_count, forward, judged):
+    _check_float32_ids(dst)
     grid = SegmentGrid(dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, dst.seg_strand, dst.seg_index, r)
     match_strands(
         src.points,
