@@ -1,0 +1,229 @@
+"""Stage II.1: filtering, needle splitting and opacity-weighted mean-shift (paper section 3.2,
+appendix "Stage II: Gaussian Filtering" and "Stage II: Tracing").
+
+1. Keep Gaussians with opacity above ``min_opacity``, a needle-like effective rank
+   (erank = exp(-sum q log q), q = s^2 / sum s^2; a needle is ~1, a sphere 3), and a centre
+   outside the tracked mesh.
+2. Split each needle along its principal axis every 0.1 mm, copying direction and opacity.
+3. Consolidate with CT2Hair's mean-shift, weighted by opacity (paper eqs. 4-5): neighbour
+   lines are intersected with the plane through p normal to d; weights
+   alpha^lambda exp(-|p - x|^2 / 2 sigma_p^2 - theta^2 / 2 sigma_d^2), self term included.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from strandcap.core import GaussianSet
+from strandcap.stages.tracing.point_grid import PointGrid
+
+
+@dataclass
+class FilterConfig:
+    """Step II.1 filtering and splitting.
+
+    Attributes:
+        min_opacity: keep Gaussians with opacity above this. The paper gives no value; 0.05
+            keeps faint but real strands (tracing weights by opacity anyway, appendix).
+        max_erank: keep Gaussians with effective rank below this (1 = perfect needle, 3 = ball).
+            1.6 corresponds to a ~3.5:1 axis ratio; chosen, the paper gives no value.
+        remove_inside_mesh: prune Gaussians whose centre is inside the tracked mesh (paper).
+        split_spacing_mm: split needles along the axis every this many mm (paper: 0.1).
+        split_extent_sigma: a needle spans +-this many sigmas along its axis when split.
+    """
+
+    min_opacity: float = 0.05
+    max_erank: float = 1.6
+    remove_inside_mesh: bool = True
+    split_spacing_mm: float = 0.1
+    split_extent_sigma: float = 1.0
+
+
+@dataclass
+class MeanShiftConfig:
+    """Opacity-weighted mean-shift consolidation (CT2Hair's kernel with the paper's opacity term).
+
+    Attributes:
+        sigma_p_mm: spatial bandwidth (CT2Hair: 0.1 mm).
+        sigma_d_deg: angular bandwidth (CT2Hair: 30 deg).
+        radius_mm: neighbour search radius. CT2Hair uses 2 mm on CT scans; facial hair is
+            sparser and crosses more, so 0.4 mm (4 sigma_p) keeps neighbouring strands apart.
+        opacity_exponent: lambda in alpha^lambda (the paper gives none; 2 chosen).
+        iterations: mean-shift iterations.
+        opacity_weighting: the paper's opacity term; False is the ablation (lambda = 0).
+    """
+
+    sigma_p_mm: float = 0.1
+    sigma_d_deg: float = 30.0
+    radius_mm: float = 0.4
+    opacity_exponent: float = 2.0
+    iterations: int = 3
+    opacity_weighting: bool = True
+
+
+def effective_rank(log_scales: np.ndarray) -> np.ndarray:
+    """erank ``(N,)`` of Gaussians with ``log_scales (N, 3)``: exp of the entropy of s^2 / sum s^2."""
+    s2 = np.exp(2.0 * np.asarray(log_scales, np.float64))
+    q = s2 / s2.sum(1, keepdims=True)
+    return np.exp(-np.sum(q * np.log(np.maximum(q, 1e-300)), axis=1))
+
+
+def filter_mask(g: GaussianSet, cfg: FilterConfig, mesh_query=None) -> np.ndarray:
+    """Which Gaussians survive filtering: ``(N,)`` bool."""
+    keep = (g.opacities > cfg.min_opacity) & (effective_rank(g.log_scales) < cfg.max_erank)
+    if cfg.remove_inside_mesh and mesh_query is not None and keep.any():
+        idx = np.flatnonzero(keep)
+        keep[idx[mesh_query.contains(g.means[idx])]] = False
+    return keep
+
+
+@dataclass
+class OrientedPoints:
+    """The directional point set stage II traces (split needles).
+
+    Attributes:
+        points: ``(M, 3)`` positions, mm.
+        dirs: ``(M, 3)`` unit directions (undirected).
+        opacity: ``(M,)`` in (0, 1).
+        parent: ``(M,)`` index of the Gaussian each point came from.
+    """
+
+    points: np.ndarray
+    dirs: np.ndarray
+    opacity: np.ndarray
+    parent: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def split_needles(g: GaussianSet, cfg: FilterConfig) -> OrientedPoints:
+    """Resample every Gaussian along its principal axis every ``split_spacing_mm`` over
+    +-``split_extent_sigma`` sigmas (at least one point, at the centre)."""
+    axes = g.principal_axes()
+    sigma = np.exp(g.log_scales.max(1).astype(np.float64))
+    half = cfg.split_extent_sigma * sigma
+    n = np.floor(2 * half / cfg.split_spacing_mm + 1e-6).astype(np.int64) + 1
+    parent = np.repeat(np.arange(len(g)), n)
+    start = np.repeat(np.cumsum(n) - n, n)
+    j = np.arange(parent.size) - start
+    offset = (j - 0.5 * (n[parent] - 1)) * cfg.split_spacing_mm
+    pts = g.means[parent].astype(np.float64) + offset[:, None] * axes[parent]
+    return OrientedPoints(pts, axes[parent], g.opacities[parent].astype(np.float64), parent)
+
+
+@numba.njit(parallel=True, cache=True)
+def _mean_shift_step(
+    pts, dirs, alpha, grid_order, cell_start, origin, cell, dims, radius, sigma_p, sigma_d, lam, out_p, out_d
+):
+    n = pts.shape[0]
+    inv2p = 1.0 / (2.0 * sigma_p * sigma_p)
+    inv2d = 1.0 / (2.0 * sigma_d * sigma_d)
+    r2 = radius * radius
+    for i in numba.prange(n):
+        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+        dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        w0 = alpha[i] ** lam  # self term: x_0 = p, v_0 = d
+        sw = w0
+        spx, spy, spz = w0 * px, w0 * py, w0 * pz
+        sdx, sdy, sdz = w0 * dx, w0 * dy, w0 * dz
+        ci = int((px - origin[0]) / cell)
+        cj = int((py - origin[1]) / cell)
+        ck = int((pz - origin[2]) / cell)
+        for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+            for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+                for c in range(max(ck - 1, 0), min(ck + 2, dims[2])):
+                    cc = (a * dims[1] + b) * dims[2] + c
+                    for q in range(cell_start[cc], cell_start[cc + 1]):
+                        k = grid_order[q]
+                        if k == i:
+                            continue
+                        mx, my, mz = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                        if mx * mx + my * my + mz * mz > r2:
+                            continue
+                        vx, vy, vz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+                        vd = vx * dx + vy * dy + vz * dz
+                        if vd < 0:  # undirected: align the neighbour with d
+                            vx, vy, vz, vd = -vx, -vy, -vz, -vd
+                        if vd < 1e-3:
+                            continue  # parallel to the plane: no intersection
+                        # the neighbour's line mu + s v meets the plane (x - p) . d = 0
+                        s = -(mx * dx + my * dy + mz * dz) / vd
+                        xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
+                        ex, ey, ez = xx - px, xy - py, xz - pz
+                        theta = np.arccos(min(vd, 1.0))
+                        w = alpha[k] ** lam * np.exp(
+                            -(ex * ex + ey * ey + ez * ez) * inv2p - theta * theta * inv2d
+                        )
+                        sw += w
+                        spx += w * xx
+                        spy += w * xy
+                        spz += w * xz
+                        sdx += w * vx
+                        sdy += w * vy
+                        sdz += w * vz
+        out_p[i, 0], out_p[i, 1], out_p[i, 2] = spx / sw, spy / sw, spz / sw
+        nd = np.sqrt(sdx * sdx + sdy * sdy + sdz * sdz)
+        out_d[i, 0], out_d[i, 1], out_d[i, 2] = sdx / nd, sdy / nd, sdz / nd
+
+
+def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
+    """Opacity-weighted mean-shift of the oriented points (paper eqs. 4-5), ``cfg.iterations``
+    Jacobi iterations (neighbours from the previous iteration)."""
+    pts = np.ascontiguousarray(op.points, np.float64)
+    dirs = np.ascontiguousarray(op.dirs, np.float64)
+    alpha = np.ascontiguousarray(op.opacity, np.float64)
+    lam = cfg.opacity_exponent if cfg.opacity_weighting else 0.0
+    for _ in range(cfg.iterations):
+        grid = PointGrid(pts, cfg.radius_mm)
+        out_p, out_d = np.empty_like(pts), np.empty_like(dirs)
+        _mean_shift_step(
+            pts,
+            dirs,
+            alpha,
+            grid.order,
+            grid.cell_start,
+            grid.origin,
+            grid.cell,
+            grid.dims,
+            cfg.radius_mm,
+            cfg.sigma_p_mm,
+            np.radians(cfg.sigma_d_deg),
+            lam,
+            out_p,
+            out_d,
+        )
+        pts, dirs = out_p, out_d
+    return OrientedPoints(pts, dirs, op.opacity, op.parent)
+
+
+def mean_shift_reference(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
+    """Plain numpy all-pairs version of :func:`mean_shift`, for tests on small sets."""
+    pts, dirs = op.points.astype(np.float64), op.dirs.astype(np.float64)
+    alpha = op.opacity.astype(np.float64)
+    lam = cfg.opacity_exponent if cfg.opacity_weighting else 0.0
+    sp, sd = cfg.sigma_p_mm, np.radians(cfg.sigma_d_deg)
+    for _ in range(cfg.iterations):
+        new_p, new_d = np.empty_like(pts), np.empty_like(dirs)
+        for i in range(len(pts)):
+            p, d = pts[i], dirs[i]
+            v = dirs.copy()
+            vd = v @ d
+            v[vd < 0] *= -1
+            vd = np.abs(vd)
+            near = (np.linalg.norm(pts - p, axis=1) <= cfg.radius_mm) & (vd >= 1e-3)
+            near[i] = False
+            s = -((pts - p) @ d) / np.where(vd > 0, vd, 1)
+            x = pts + s[:, None] * v
+            theta = np.arccos(np.clip(vd, 0, 1))
+            w = alpha**lam * np.exp(-np.sum((x - p) ** 2, 1) / (2 * sp**2) - theta**2 / (2 * sd**2))
+            w = np.where(near, w, 0.0)
+            w0 = alpha[i] ** lam
+            new_p[i] = (w0 * p + (w[:, None] * x).sum(0)) / (w0 + w.sum())
+            dd = w0 * d + (w[:, None] * v).sum(0)
+            new_d[i] = dd / np.linalg.norm(dd)
+        pts, dirs = new_p, new_d
+    return OrientedPoints(pts, dirs, op.opacity, op.parent)

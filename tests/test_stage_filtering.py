@@ -1,0 +1,114 @@
+"""Stage II.1: effective rank, filtering, needle splitting, opacity-weighted mean-shift."""
+
+import numpy as np
+import pytest
+
+from strandcap.core import GaussianSet
+from strandcap.core.gaussians import matrix_to_quat
+from strandcap.geometry import MeshQuery
+from strandcap.geometry.primitives import uv_sphere
+from strandcap.stages.tracing import (
+    FilterConfig,
+    MeanShiftConfig,
+    OrientedPoints,
+    effective_rank,
+    filter_mask,
+    mean_shift,
+    split_needles,
+)
+from strandcap.stages.tracing.filtering import mean_shift_reference
+
+
+def needles(means, axes, sigma_major=0.2, sigma_minor=0.02, opacity=0.9):
+    axes = np.asarray(axes, np.float64)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    r = np.zeros((len(axes), 3, 3))
+    for i, a in enumerate(axes):
+        h = np.array([0, 0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0, 0])
+        y = np.cross(a, h)
+        y /= np.linalg.norm(y)
+        r[i] = np.stack([a, y, np.cross(a, y)], 1)
+    n = len(axes)
+    scales = np.tile([sigma_major, sigma_minor, sigma_minor], (n, 1))
+    return GaussianSet.from_activated(means, scales, matrix_to_quat(r), np.full(n, opacity))
+
+
+def test_effective_rank_closed_form():
+    # equal scales: rank 3; one dominant axis: ~1; two equal axes and a zero: 2
+    er = effective_rank(np.log([[1.0, 1.0, 1.0], [1.0, 1e-4, 1e-4], [1.0, 1.0, 1e-6]]))
+    np.testing.assert_allclose(er, [3.0, 1.0, 2.0], atol=1e-3)
+
+
+def test_filter_keeps_needles_outside_the_mesh_only():
+    mesh = uv_sphere(radius=10.0, n_lat=16, n_lon=32)
+    q = MeshQuery(mesh)
+    g = needles([[0, 12, 0], [0, 8, 0], [0, 13, 0], [0, 14, 0]], [[1, 0, 0]] * 4)
+    g.log_scales[2] = np.log([0.2, 0.2, 0.2])  # a ball, not a needle
+    g.opacity_logits[3] = -5.0  # faint
+    keep = filter_mask(g, FilterConfig(), q)
+    np.testing.assert_array_equal(keep, [True, False, False, False])  # [1] is inside the mesh
+    keep = filter_mask(g, FilterConfig(remove_inside_mesh=False), q)
+    np.testing.assert_array_equal(keep, [True, True, False, False])
+
+
+def test_split_needles_every_0_1_mm_along_the_axis():
+    g = needles([[0, 0, 0]], [[0, 1, 0]], sigma_major=0.25)
+    op = split_needles(g, FilterConfig())
+    assert len(op) == 6  # floor(2 * 0.25 / 0.1) + 1 points spanning +-1 sigma
+    np.testing.assert_allclose(op.points[:, 1], np.linspace(-0.25, 0.25, 6), atol=1e-9)
+    np.testing.assert_allclose(np.abs(op.dirs[:, 1]), 1.0, atol=1e-9)
+    np.testing.assert_allclose(op.opacity, 0.9, atol=1e-6)
+    assert np.all(op.parent == 0)
+
+
+def _lines(offset_x, opacities, n=40, angle_deg=0.0):
+    pts, dirs, alpha = [], [], []
+    for x0, a, ang in zip(
+        offset_x, opacities, np.atleast_1d(angle_deg) * np.ones(len(offset_x)), strict=True
+    ):
+        d = np.array([np.sin(np.radians(ang)), 0, np.cos(np.radians(ang))])
+        t = np.linspace(-2, 2, n)[:, None]
+        pts.append(np.array([x0, 0, 0]) + t * d)
+        dirs.append(np.tile(d, (n, 1)))
+        alpha.append(np.full(n, a))
+    return OrientedPoints(
+        np.concatenate(pts),
+        np.concatenate(dirs),
+        np.concatenate(alpha),
+        np.zeros(len(offset_x) * n, np.int64),
+    )
+
+
+def test_parallel_duplicates_collapse_toward_the_opaque_one():
+    op = _lines([0.0, 0.08], [0.95, 0.15])
+    out = mean_shift(op, MeanShiftConfig(iterations=5))
+    x = out.points[:, 0]
+    strong, weak = x[:40], x[40:]
+    # the faint duplicate is pulled onto the opaque strand, which barely moves
+    assert np.abs(strong).max() < 0.01
+    assert np.abs(weak - 0.0).mean() < 0.03
+    # without opacity weighting both meet in the middle
+    plain = mean_shift(op, MeanShiftConfig(iterations=5, opacity_weighting=False)).points[:, 0]
+    assert np.abs(plain[:40].mean() - 0.04) < 0.02
+
+
+def test_crossing_strands_stay_apart():
+    op = _lines([0.0, 0.0], [0.9, 0.9], angle_deg=[0.0, 90.0])
+    out = mean_shift(op, MeanShiftConfig())
+    # directions keep their own strand's orientation (the angular kernel separates them)
+    np.testing.assert_allclose(np.abs(out.dirs[:40, 2]), 1.0, atol=1e-3)
+    np.testing.assert_allclose(np.abs(out.dirs[40:, 0]), 1.0, atol=1e-3)
+
+
+@pytest.mark.parametrize("weighting", [True, False])
+def test_mean_shift_matches_reference(weighting):
+    rng = np.random.default_rng(0)
+    n = 300
+    pts = rng.normal(0, 0.3, (n, 3))
+    d = rng.normal(size=(n, 3)) * [0.2, 0.2, 1.0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    op = OrientedPoints(pts, d, rng.uniform(0.05, 1.0, n), np.arange(n))
+    cfg = MeanShiftConfig(iterations=2, opacity_weighting=weighting)
+    fast, ref = mean_shift(op, cfg), mean_shift_reference(op, cfg)
+    np.testing.assert_allclose(fast.points, ref.points, atol=1e-9)
+    np.testing.assert_allclose(fast.dirs, ref.dirs, atol=1e-9)
