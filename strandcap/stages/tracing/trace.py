@@ -1,0 +1,478 @@
+"""Stage II.2: Euler tracing with an opacity priority queue and crossing-aware suppression
+(paper section 3.2, appendix "Stage II: Tracing", eqs. 6-9).
+
+Seeds are popped by decreasing opacity. From each seed two forward-Euler paths run (along +v
+and -v): predict p~ = p + s v, gather the alive points within tau_r of p~ whose direction is
+within tau_a of v, stop if there are none, else move to their opacity-weighted mean position
+and direction (eq. 8). After each accepted segment, alive points inside the cylinder of radius
+r_c around it are removed when near-parallel (< tau_sim); crossing candidates are kept when a
+short look-ahead trace from them reaches L_min (eq. 9), so crossing strands survive.
+
+The whole loop is one compiled (numba) function: no Python per Euler step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from strandcap.core import Strands
+from strandcap.stages.tracing.filtering import OrientedPoints
+from strandcap.stages.tracing.point_grid import PointGrid
+
+
+@dataclass
+class TraceConfig:
+    """Tracing parameters (mm, degrees).
+
+    Attributes:
+        step_mm: Euler step (paper: 0.3 mm beard/eyebrow, 0.1 mm eyelash).
+        radius_mm: tau_r, neighbour radius around the predicted point (paper gives none;
+            0.25 mm: below the spacing of neighbouring strands, above needle-centre noise).
+        angle_deg: tau_a, neighbours must be within this of the current direction (chosen 25).
+        cylinder_mm: r_c, suppression cylinder radius around an accepted segment (chosen 0.12).
+        parallel_deg: tau_sim, below this a candidate in the cylinder is redundant (chosen 20).
+        min_crossing_mm: L_min, a crossing candidate survives if its look-ahead reaches this.
+        min_strand_mm: traced strands shorter than this are dropped.
+        max_steps: cap on Euler steps per direction (a loop guard).
+        crossing_aware: the paper's suppression; False removes everything in the cylinder
+            (the ablation).
+        opacity_weighting: opacity-weighted update (eq. 8); False weights neighbours equally.
+    """
+
+    step_mm: float = 0.3
+    radius_mm: float = 0.25
+    angle_deg: float = 25.0
+    cylinder_mm: float = 0.12
+    parallel_deg: float = 20.0
+    min_crossing_mm: float = 1.0
+    min_strand_mm: float = 0.6
+    max_steps: int = 2000
+    crossing_aware: bool = True
+    opacity_weighting: bool = True
+
+
+#: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
+TRACE_PRESETS = {
+    "eyebrow": TraceConfig(),
+    "beard": TraceConfig(radius_mm=0.3),
+    "mustache": TraceConfig(radius_mm=0.3),
+    "stubble": TraceConfig(min_strand_mm=0.4),
+    "eyelash": TraceConfig(
+        step_mm=0.1, radius_mm=0.12, cylinder_mm=0.06, min_crossing_mm=0.5, min_strand_mm=0.4
+    ),
+}
+
+
+@numba.njit(cache=True)
+def _neighbours_mean(
+    px, py, pz, vx, vy, vz, pts, dirs, alpha, alive, order, start, origin, cell, dims, radius, cos_a, weighted
+):
+    """Opacity-weighted mean of alive points near (px, py, pz) aligned with v; count 0 if none."""
+    r2 = radius * radius
+    sw = 0.0
+    mx = my = mz = 0.0
+    dx = dy = dz = 0.0
+    count = 0
+    ci = int((px - origin[0]) / cell)
+    cj = int((py - origin[1]) / cell)
+    ck = int((pz - origin[2]) / cell)
+    for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+        for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+            for c in range(max(ck - 1, 0), min(ck + 2, dims[2])):
+                cc = (a * dims[1] + b) * dims[2] + c
+                for q in range(start[cc], start[cc + 1]):
+                    k = order[q]
+                    if not alive[k]:
+                        continue
+                    ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                    if ex * ex + ey * ey + ez * ez > r2:
+                        continue
+                    ux, uy, uz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+                    cs = ux * vx + uy * vy + uz * vz
+                    if cs < 0:
+                        ux, uy, uz, cs = -ux, -uy, -uz, -cs
+                    if cs < cos_a:
+                        continue
+                    w = alpha[k] if weighted else 1.0
+                    sw += w
+                    mx += w * pts[k, 0]
+                    my += w * pts[k, 1]
+                    mz += w * pts[k, 2]
+                    dx += w * ux
+                    dy += w * uy
+                    dz += w * uz
+                    count += 1
+    if count == 0:
+        return 0, px, py, pz, vx, vy, vz
+    nd = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return count, mx / sw, my / sw, mz / sw, dx / nd, dy / nd, dz / nd
+
+
+@numba.njit(cache=True)
+def _walk(
+    px,
+    py,
+    pz,
+    vx,
+    vy,
+    vz,
+    pts,
+    dirs,
+    alpha,
+    alive,
+    order,
+    start,
+    origin,
+    cell,
+    dims,
+    step,
+    radius,
+    cos_a,
+    weighted,
+    max_steps,
+    out,
+):
+    """Trace without removing anything; fills ``out`` with vertices, returns their count."""
+    n = 0
+    out[0, 0], out[0, 1], out[0, 2] = px, py, pz
+    n = 1
+    for _ in range(max_steps):
+        qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
+        cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(
+            qx,
+            qy,
+            qz,
+            vx,
+            vy,
+            vz,
+            pts,
+            dirs,
+            alpha,
+            alive,
+            order,
+            start,
+            origin,
+            cell,
+            dims,
+            radius,
+            cos_a,
+            weighted,
+        )
+        if cnt == 0 or n >= out.shape[0]:
+            break
+        if ux * vx + uy * vy + uz * vz < 0:
+            ux, uy, uz = -ux, -uy, -uz
+        # no progress (the mean fell back onto p): stop rather than loop in place
+        if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
+            break
+        px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
+        out[n, 0], out[n, 1], out[n, 2] = px, py, pz
+        n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def _pseudo_length(
+    k,
+    pts,
+    dirs,
+    alpha,
+    alive,
+    order,
+    start,
+    origin,
+    cell,
+    dims,
+    step,
+    radius,
+    cos_a,
+    weighted,
+    min_len,
+    scratch,
+):
+    """Length a look-ahead trace from point k reaches (both directions, capped at min_len)."""
+    steps = int(np.ceil(min_len / step)) + 1
+    total = 0.0
+    for sgn in (1.0, -1.0):
+        n = _walk(
+            pts[k, 0],
+            pts[k, 1],
+            pts[k, 2],
+            sgn * dirs[k, 0],
+            sgn * dirs[k, 1],
+            sgn * dirs[k, 2],
+            pts,
+            dirs,
+            alpha,
+            alive,
+            order,
+            start,
+            origin,
+            cell,
+            dims,
+            step,
+            radius,
+            cos_a,
+            weighted,
+            steps,
+            scratch,
+        )
+        for i in range(1, n):
+            total += np.sqrt(
+                (scratch[i, 0] - scratch[i - 1, 0]) ** 2
+                + (scratch[i, 1] - scratch[i - 1, 1]) ** 2
+                + (scratch[i, 2] - scratch[i - 1, 2]) ** 2
+            )
+        if total >= min_len:
+            break
+    return total
+
+
+@numba.njit(cache=True)
+def _suppress(
+    ax,
+    ay,
+    az,
+    bx,
+    by,
+    bz,
+    vx,
+    vy,
+    vz,
+    pts,
+    dirs,
+    alpha,
+    alive,
+    order,
+    start,
+    origin,
+    cell,
+    dims,
+    step,
+    radius,
+    cos_a,
+    weighted,
+    r_c,
+    cos_sim,
+    min_len,
+    crossing_aware,
+    scratch,
+):
+    """Remove alive points in the cylinder around segment a-b (crossing-aware rule)."""
+    r2 = r_c * r_c
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    den = abx * abx + aby * aby + abz * abz
+    lo = (min(ax, bx) - r_c, min(ay, by) - r_c, min(az, bz) - r_c)
+    hi = (max(ax, bx) + r_c, max(ay, by) + r_c, max(az, bz) + r_c)
+    i0 = max(int((lo[0] - origin[0]) / cell), 0)
+    i1 = min(int((hi[0] - origin[0]) / cell), dims[0] - 1)
+    j0 = max(int((lo[1] - origin[1]) / cell), 0)
+    j1 = min(int((hi[1] - origin[1]) / cell), dims[1] - 1)
+    k0 = max(int((lo[2] - origin[2]) / cell), 0)
+    k1 = min(int((hi[2] - origin[2]) / cell), dims[2] - 1)
+    for a in range(i0, i1 + 1):
+        for b in range(j0, j1 + 1):
+            for c in range(k0, k1 + 1):
+                cc = (a * dims[1] + b) * dims[2] + c
+                for q in range(start[cc], start[cc + 1]):
+                    k = order[q]
+                    if not alive[k]:
+                        continue
+                    qx, qy, qz = pts[k, 0] - ax, pts[k, 1] - ay, pts[k, 2] - az
+                    t = 0.0
+                    if den > 0:
+                        t = min(max((qx * abx + qy * aby + qz * abz) / den, 0.0), 1.0)
+                    ex, ey, ez = qx - t * abx, qy - t * aby, qz - t * abz
+                    if ex * ex + ey * ey + ez * ez > r2:
+                        continue
+                    cs = abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz)
+                    if cs >= cos_sim or not crossing_aware:
+                        alive[k] = False  # redundant parallel support (or the ablation)
+                    else:
+                        alive[k] = False  # the look-ahead must not walk back onto itself
+                        if (
+                            _pseudo_length(
+                                k,
+                                pts,
+                                dirs,
+                                alpha,
+                                alive,
+                                order,
+                                start,
+                                origin,
+                                cell,
+                                dims,
+                                step,
+                                radius,
+                                cos_a,
+                                weighted,
+                                min_len,
+                                scratch,
+                            )
+                            >= min_len
+                        ):
+                            alive[k] = True  # a crossing strand: keep it
+
+
+@numba.njit(cache=True)
+def _trace_all(
+    pts,
+    dirs,
+    alpha,
+    seeds,
+    order,
+    start,
+    origin,
+    cell,
+    dims,
+    step,
+    radius,
+    cos_a,
+    weighted,
+    r_c,
+    cos_sim,
+    min_len,
+    crossing_aware,
+    max_steps,
+    min_strand,
+):
+    m = pts.shape[0]
+    alive = np.ones(m, np.bool_)
+    cap = max(1024, m)
+    out = np.empty((cap, 3))
+    offsets = np.zeros(m + 1, np.int64)
+    n_strands = 0
+    n_out = 0
+    fwd = np.empty((max_steps + 1, 3))
+    bwd = np.empty((max_steps + 1, 3))
+    scratch = np.empty((int(np.ceil(min_len / step)) + 2, 3))
+    for seed in seeds:
+        if not alive[seed]:
+            continue
+        alive[seed] = False
+        nv = np.zeros(2, np.int64)
+        for side in range(2):
+            buf = fwd if side == 0 else bwd
+            sgn = 1.0 if side == 0 else -1.0
+            px, py, pz = pts[seed, 0], pts[seed, 1], pts[seed, 2]
+            vx, vy, vz = sgn * dirs[seed, 0], sgn * dirs[seed, 1], sgn * dirs[seed, 2]
+            buf[0, 0], buf[0, 1], buf[0, 2] = px, py, pz
+            n = 1
+            for _ in range(max_steps):
+                qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
+                cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(
+                    qx,
+                    qy,
+                    qz,
+                    vx,
+                    vy,
+                    vz,
+                    pts,
+                    dirs,
+                    alpha,
+                    alive,
+                    order,
+                    start,
+                    origin,
+                    cell,
+                    dims,
+                    radius,
+                    cos_a,
+                    weighted,
+                )
+                if cnt == 0:
+                    break
+                if ux * vx + uy * vy + uz * vz < 0:
+                    ux, uy, uz = -ux, -uy, -uz
+                if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
+                    break
+                _suppress(
+                    px,
+                    py,
+                    pz,
+                    nx,
+                    ny,
+                    nz,
+                    ux,
+                    uy,
+                    uz,
+                    pts,
+                    dirs,
+                    alpha,
+                    alive,
+                    order,
+                    start,
+                    origin,
+                    cell,
+                    dims,
+                    step,
+                    radius,
+                    cos_a,
+                    weighted,
+                    r_c,
+                    cos_sim,
+                    min_len,
+                    crossing_aware,
+                    scratch,
+                )
+                px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
+                buf[n, 0], buf[n, 1], buf[n, 2] = px, py, pz
+                n += 1
+            nv[side] = n
+        total = nv[0] + nv[1] - 1
+        length = 0.0
+        for i in range(1, nv[0]):
+            length += np.sqrt(((fwd[i] - fwd[i - 1]) ** 2).sum())
+        for i in range(1, nv[1]):
+            length += np.sqrt(((bwd[i] - bwd[i - 1]) ** 2).sum())
+        if total < 2 or length < min_strand:
+            continue
+        if n_out + total > out.shape[0]:
+            grown = np.empty((2 * out.shape[0] + total, 3))
+            grown[:n_out] = out[:n_out]
+            out = grown
+        # backward part reversed (without the seed), then the forward part
+        for i in range(nv[1] - 1, 0, -1):
+            out[n_out] = bwd[i]
+            n_out += 1
+        for i in range(nv[0]):
+            out[n_out] = fwd[i]
+            n_out += 1
+        n_strands += 1
+        offsets[n_strands] = n_out
+    return out[:n_out].copy(), offsets[: n_strands + 1].copy()
+
+
+def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
+    """Trace strands through the oriented points (ungrounded; point order arbitrary)."""
+    cfg = cfg or TraceConfig()
+    pts = np.ascontiguousarray(op.points, np.float64)
+    dirs = np.ascontiguousarray(op.dirs, np.float64)
+    alpha = np.ascontiguousarray(op.opacity, np.float64)
+    grid = PointGrid(pts, max(cfg.radius_mm, cfg.cylinder_mm))
+    seeds = np.argsort(-alpha, kind="stable")  # the opacity priority queue
+    out, offsets = _trace_all(
+        pts,
+        dirs,
+        alpha,
+        seeds,
+        grid.order,
+        grid.cell_start,
+        grid.origin,
+        grid.cell,
+        grid.dims,
+        float(cfg.step_mm),
+        float(cfg.radius_mm),
+        float(np.cos(np.radians(cfg.angle_deg))),
+        bool(cfg.opacity_weighting),
+        float(cfg.cylinder_mm),
+        float(np.cos(np.radians(cfg.parallel_deg))),
+        float(cfg.min_crossing_mm),
+        bool(cfg.crossing_aware),
+        int(cfg.max_steps),
+        float(cfg.min_strand_mm),
+    )
+    return Strands(out, offsets)
