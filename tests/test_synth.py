@@ -244,3 +244,16 @@ def test_cli_synth_and_eval(tmp_path):
         timeout=120,
     )
     assert r.returncode == 1 and "unknown groom" in r.stderr and not (tmp_path / "x").exists()
+
+
+def test_stage_one_like_axes_carry_no_root_direction(skin):
+    from scipy.spatial import cKDTree
+
+    from strandcap.synth.gaussians import gaussians_from_strands
+
+    s = make_groom("eyebrow", skin, seed=0, count=300)
+    g = gaussians_from_strands(s, skin, seed=0)
+    true = g.labels == 0
+    _, nn = cKDTree(s.points).query(g.means[true])
+    signed = np.sum(g.principal_axes()[true] * s.tangents()[nn], 1)
+    assert 0.4 < np.mean(signed > 0) < 0.6

@@ -152,6 +152,8 @@ def gaussians_from_strands(
             )
         )
     c, ax, ln, rad, op, lab = (np.concatenate(x) for x in zip(*parts, strict=True))
+    # a Gaussian's axis has no direction: random signs, so no root/tip hint leaks downstream
+    ax = ax * rng.choice([-1.0, 1.0], size=(len(ax), 1))
     rot = _frames_from_axis(ax, rng)
     scales = np.c_[0.5 * ln, rad]  # sigma along the axis = half the needle length
     colors = np.tile([0.08, 0.05, 0.03], (len(c), 1))
