@@ -1,0 +1,42 @@
+"""Stage II.3 TipLink: a strand split in three is stitched back into one; crossings are not."""
+
+import numpy as np
+import pytest
+
+from strandcap.core import Strands
+from strandcap.stages.tracing.stitch import StitchConfig, stitch
+
+
+def curve(n=90):
+    t = np.linspace(0, 1, n)
+    return np.stack([10 * t, 2 * np.sin(2 * t), 0 * t], 1)
+
+
+def test_strand_split_in_three_is_stitched_back():
+    c = curve()
+    # three pieces with small gaps, one reversed, shuffled order
+    parts = [c[60:], c[:28][::-1], c[31:57]]
+    s = stitch(Strands.from_list(parts))
+    assert s.n_strands == 1
+    full = Strands.from_list([c]).arc_lengths()[0]
+    assert s.arc_lengths()[0] == pytest.approx(full, rel=0.05)
+    # the result runs monotonically along x (no zigzag back)
+    x = s.strand(0)[:, 0]
+    assert np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0)
+
+
+def test_crossing_strands_are_not_linked():
+    a = np.c_[np.linspace(-3, -0.3, 20), np.zeros(20), np.zeros(20)]
+    b = np.c_[np.zeros(20), np.linspace(0.3, 3, 20), np.zeros(20)]  # perpendicular, near a's end
+    s = stitch(Strands.from_list([a, b]))
+    assert s.n_strands == 2
+
+
+def test_one_to_one_matching_links_the_best_continuation():
+    a = np.c_[np.linspace(-3, 0, 20), np.zeros(20), np.zeros(20)]
+    straight = np.c_[np.linspace(0.4, 3, 20), np.zeros(20), np.zeros(20)]
+    bent = np.c_[np.linspace(0.4, 3, 20), np.linspace(0.1, 1.2, 20), np.zeros(20)]
+    s = stitch(Strands.from_list([a, bent, straight]), StitchConfig(angle_deg=40))
+    assert s.n_strands == 2
+    longest = s[np.argmax(s.arc_lengths())].strand(0)
+    assert np.abs(longest[:, 1]).max() < 1e-6  # a joined the straight continuation
