@@ -10,6 +10,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from strandcap.geometry.point_grid import bucket_points
+
 #: Upper bound on grid cells (the cell size grows past the radius to stay below it).
 MAX_CELLS = 1 << 25
 #: Distinct partner strands tracked per source strand (more are ignored for SC/root accuracy).
@@ -61,30 +63,22 @@ def _bounds(a, b):
     return lo - 1e-6, hi + 1e-6, max_len
 
 
-@numba.njit(cache=True)
 def _build(a, b, ta, tb, strand, index, lo, cell, dims):
-    """Counting sort of segments by cell, packed into one float32 row of 16 per segment:
-    strand id, arc index, -, start, direction, start/end tangents, squared length."""
-    n = a.shape[0]
-    n_cells = dims[0] * dims[1] * dims[2]
-    key = np.empty(n, np.int64)
-    for i in range(n):
-        ci = int((0.5 * (a[i, 0] + b[i, 0]) - lo[0]) / cell)
-        cj = int((0.5 * (a[i, 1] + b[i, 1]) - lo[1]) / cell)
-        ck = int((0.5 * (a[i, 2] + b[i, 2]) - lo[2]) / cell)
-        key[i] = (ci * dims[1] + cj) * dims[2] + ck
-    start = np.zeros(n_cells + 1, np.int64)
-    for i in range(n):
-        start[key[i] + 1] += 1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
+    """Segments bucketed by the cell of their midpoint (counting sort), packed into one float32
+    row of 16 per segment: strand id, arc index, -, start, direction, start/end tangents,
+    squared length."""
+    order, start = bucket_points(0.5 * (a + b), lo, cell, dims)
+    return (*_pack(order, a, b, ta, tb, strand, index), start)
+
+
+@numba.njit(cache=True)
+def _pack(order, a, b, ta, tb, strand, index):
+    n = order.shape[0]
     packed = np.empty((n, 16), np.float32)
     out_strand = np.empty(n, np.int64)
     out_index = np.empty(n)
-    for i in range(n):
-        j = fill[key[i]]
-        fill[key[i]] += 1
+    for j in range(n):
+        i = order[j]
         sq = 0.0
         for c in range(3):
             packed[j, 3 + c] = a[i, c]
@@ -99,7 +93,7 @@ def _build(a, b, ta, tb, strand, index, lo, cell, dims):
         packed[j, 2] = 0.0
         out_strand[j] = strand[i]
         out_index[j] = index[i]
-    return packed, out_strand, out_index, start
+    return packed, out_strand, out_index
 
 
 @numba.njit(parallel=True, cache=True)

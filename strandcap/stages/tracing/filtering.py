@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from strandcap.core import GaussianSet
-from strandcap.stages.tracing.point_grid import PointGrid
+from strandcap.geometry.point_grid import PointGrid
 
 
 @dataclass

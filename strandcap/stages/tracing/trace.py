@@ -19,8 +19,8 @@ import numba
 import numpy as np
 
 from strandcap.core import Strands
+from strandcap.geometry.point_grid import PointGrid
 from strandcap.stages.tracing.filtering import OrientedPoints
-from strandcap.stages.tracing.point_grid import PointGrid
 
 
 @dataclass
@@ -66,19 +66,23 @@ TRACE_PRESETS = {
 }
 
 
+# Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, origin,
+# cell, dims) and the parameters as P = (step, radius, cos_a, weighted, r_c, cos_sim, min_len,
+# crossing_aware), so every helper shares one signature.
+
+
 @numba.njit(cache=True)
-def _neighbours_mean(
-    px, py, pz, vx, vy, vz, pts, dirs, alpha, alive, order, start, origin, cell, dims, radius, cos_a, weighted
-):
-    """Opacity-weighted mean of alive points near (px, py, pz) aligned with v; count 0 if none."""
+def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive):
+    """Opacity-weighted mean position/direction of alive points within tau_r of q whose
+    direction is within tau_a of v (eq. 8); count 0 if there are none."""
+    pts, dirs, alpha, order, start, origin, cell, dims = F
+    radius, cos_a, weighted = P[1], P[2], P[3]
     r2 = radius * radius
-    sw = 0.0
-    mx = my = mz = 0.0
-    dx = dy = dz = 0.0
+    sw = mx = my = mz = dx = dy = dz = 0.0
     count = 0
-    ci = int((px - origin[0]) / cell)
-    cj = int((py - origin[1]) / cell)
-    ck = int((pz - origin[2]) / cell)
+    ci = int((qx - origin[0]) / cell)
+    cj = int((qy - origin[1]) / cell)
+    ck = int((qz - origin[2]) / cell)
     for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
         for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
             for c in range(max(ck - 1, 0), min(ck + 2, dims[2])):
@@ -87,7 +91,7 @@ def _neighbours_mean(
                     k = order[q]
                     if not alive[k]:
                         continue
-                    ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                    ex, ey, ez = pts[k, 0] - qx, pts[k, 1] - qy, pts[k, 2] - qz
                     if ex * ex + ey * ey + ez * ez > r2:
                         continue
                     ux, uy, uz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
@@ -106,173 +110,61 @@ def _neighbours_mean(
                     dz += w * uz
                     count += 1
     if count == 0:
-        return 0, px, py, pz, vx, vy, vz
+        return 0, qx, qy, qz, vx, vy, vz
     nd = np.sqrt(dx * dx + dy * dy + dz * dz)
     return count, mx / sw, my / sw, mz / sw, dx / nd, dy / nd, dz / nd
 
 
 @numba.njit(cache=True)
-def _walk(
-    px,
-    py,
-    pz,
-    vx,
-    vy,
-    vz,
-    pts,
-    dirs,
-    alpha,
-    alive,
-    order,
-    start,
-    origin,
-    cell,
-    dims,
-    step,
-    radius,
-    cos_a,
-    weighted,
-    max_steps,
-    out,
-):
-    """Trace without removing anything; fills ``out`` with vertices, returns their count."""
-    n = 0
-    out[0, 0], out[0, 1], out[0, 2] = px, py, pz
-    n = 1
-    for _ in range(max_steps):
-        qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
-        cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(
-            qx,
-            qy,
-            qz,
-            vx,
-            vy,
-            vz,
-            pts,
-            dirs,
-            alpha,
-            alive,
-            order,
-            start,
-            origin,
-            cell,
-            dims,
-            radius,
-            cos_a,
-            weighted,
-        )
-        if cnt == 0 or n >= out.shape[0]:
-            break
-        if ux * vx + uy * vy + uz * vz < 0:
-            ux, uy, uz = -ux, -uy, -uz
-        # no progress (the mean fell back onto p): stop rather than loop in place
-        if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
-            break
-        px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
-        out[n, 0], out[n, 1], out[n, 2] = px, py, pz
-        n += 1
-    return n
+def _euler_step(px, py, pz, vx, vy, vz, F, P, alive):
+    """One forward-Euler step (eqs. 6-8): ``(ok, new point, new direction)``; not ok when the
+    neighbour set is empty or the step makes no progress."""
+    step = P[0]
+    qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
+    cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive)
+    if cnt == 0:
+        return False, px, py, pz, vx, vy, vz
+    if ux * vx + uy * vy + uz * vz < 0:
+        ux, uy, uz = -ux, -uy, -uz
+    # the mean fell back onto p: stop rather than loop in place
+    if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
+        return False, px, py, pz, vx, vy, vz
+    return True, nx, ny, nz, ux, uy, uz
 
 
 @numba.njit(cache=True)
-def _pseudo_length(
-    k,
-    pts,
-    dirs,
-    alpha,
-    alive,
-    order,
-    start,
-    origin,
-    cell,
-    dims,
-    step,
-    radius,
-    cos_a,
-    weighted,
-    min_len,
-    scratch,
-):
-    """Length a look-ahead trace from point k reaches (both directions, capped at min_len)."""
-    steps = int(np.ceil(min_len / step)) + 1
+def _pseudo_length(k, F, P, alive, max_steps):
+    """Length a look-ahead trace from point k reaches (both directions, nothing removed)."""
+    pts, dirs = F[0], F[1]
     total = 0.0
     for sgn in (1.0, -1.0):
-        n = _walk(
-            pts[k, 0],
-            pts[k, 1],
-            pts[k, 2],
-            sgn * dirs[k, 0],
-            sgn * dirs[k, 1],
-            sgn * dirs[k, 2],
-            pts,
-            dirs,
-            alpha,
-            alive,
-            order,
-            start,
-            origin,
-            cell,
-            dims,
-            step,
-            radius,
-            cos_a,
-            weighted,
-            steps,
-            scratch,
-        )
-        for i in range(1, n):
-            total += np.sqrt(
-                (scratch[i, 0] - scratch[i - 1, 0]) ** 2
-                + (scratch[i, 1] - scratch[i - 1, 1]) ** 2
-                + (scratch[i, 2] - scratch[i - 1, 2]) ** 2
-            )
-        if total >= min_len:
-            break
+        px, py, pz = pts[k, 0], pts[k, 1], pts[k, 2]
+        vx, vy, vz = sgn * dirs[k, 0], sgn * dirs[k, 1], sgn * dirs[k, 2]
+        for _ in range(max_steps):
+            ok, nx, ny, nz, vx, vy, vz = _euler_step(px, py, pz, vx, vy, vz, F, P, alive)
+            if not ok:
+                break
+            total += np.sqrt((nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2)
+            px, py, pz = nx, ny, nz
+            if total >= P[6]:
+                return total
     return total
 
 
 @numba.njit(cache=True)
-def _suppress(
-    ax,
-    ay,
-    az,
-    bx,
-    by,
-    bz,
-    vx,
-    vy,
-    vz,
-    pts,
-    dirs,
-    alpha,
-    alive,
-    order,
-    start,
-    origin,
-    cell,
-    dims,
-    step,
-    radius,
-    cos_a,
-    weighted,
-    r_c,
-    cos_sim,
-    min_len,
-    crossing_aware,
-    scratch,
-):
-    """Remove alive points in the cylinder around segment a-b (crossing-aware rule)."""
+def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
+    """Crossing-aware suppression around the accepted segment a-b (eq. 9)."""
+    pts, dirs, _, order, start, origin, cell, dims = F
+    r_c, cos_sim, min_len, crossing_aware = P[4], P[5], P[6], P[7]
     r2 = r_c * r_c
     abx, aby, abz = bx - ax, by - ay, bz - az
     den = abx * abx + aby * aby + abz * abz
-    lo = (min(ax, bx) - r_c, min(ay, by) - r_c, min(az, bz) - r_c)
-    hi = (max(ax, bx) + r_c, max(ay, by) + r_c, max(az, bz) + r_c)
-    i0 = max(int((lo[0] - origin[0]) / cell), 0)
-    i1 = min(int((hi[0] - origin[0]) / cell), dims[0] - 1)
-    j0 = max(int((lo[1] - origin[1]) / cell), 0)
-    j1 = min(int((hi[1] - origin[1]) / cell), dims[1] - 1)
-    k0 = max(int((lo[2] - origin[2]) / cell), 0)
-    k1 = min(int((hi[2] - origin[2]) / cell), dims[2] - 1)
+    i0 = max(int((min(ax, bx) - r_c - origin[0]) / cell), 0)
+    i1 = min(int((max(ax, bx) + r_c - origin[0]) / cell), dims[0] - 1)
+    j0 = max(int((min(ay, by) - r_c - origin[1]) / cell), 0)
+    j1 = min(int((max(ay, by) + r_c - origin[1]) / cell), dims[1] - 1)
+    k0 = max(int((min(az, bz) - r_c - origin[2]) / cell), 0)
+    k1 = min(int((max(az, bz) + r_c - origin[2]) / cell), dims[2] - 1)
     for a in range(i0, i1 + 1):
         for b in range(j0, j1 + 1):
             for c in range(k0, k1 + 1):
@@ -288,158 +180,59 @@ def _suppress(
                     ex, ey, ez = qx - t * abx, qy - t * aby, qz - t * abz
                     if ex * ex + ey * ey + ez * ez > r2:
                         continue
+                    alive[k] = False  # redundant parallel support (or everything, the ablation)
                     cs = abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz)
-                    if cs >= cos_sim or not crossing_aware:
-                        alive[k] = False  # redundant parallel support (or the ablation)
-                    else:
-                        alive[k] = False  # the look-ahead must not walk back onto itself
-                        if (
-                            _pseudo_length(
-                                k,
-                                pts,
-                                dirs,
-                                alpha,
-                                alive,
-                                order,
-                                start,
-                                origin,
-                                cell,
-                                dims,
-                                step,
-                                radius,
-                                cos_a,
-                                weighted,
-                                min_len,
-                                scratch,
-                            )
-                            >= min_len
-                        ):
-                            alive[k] = True  # a crossing strand: keep it
+                    if crossing_aware and cs < cos_sim:
+                        # a crossing candidate survives if its look-ahead reaches L_min
+                        if _pseudo_length(k, F, P, alive, look_steps) >= min_len:
+                            alive[k] = True
 
 
 @numba.njit(cache=True)
-def _trace_all(
-    pts,
-    dirs,
-    alpha,
-    seeds,
-    order,
-    start,
-    origin,
-    cell,
-    dims,
-    step,
-    radius,
-    cos_a,
-    weighted,
-    r_c,
-    cos_sim,
-    min_len,
-    crossing_aware,
-    max_steps,
-    min_strand,
-):
+def _trace_all(F, P, seeds, max_steps, min_strand):
+    pts, dirs = F[0], F[1]
     m = pts.shape[0]
     alive = np.ones(m, np.bool_)
-    cap = max(1024, m)
-    out = np.empty((cap, 3))
+    look_steps = int(np.ceil(P[6] / P[0])) + 1
+    out = np.empty((max(1024, m), 3))
     offsets = np.zeros(m + 1, np.int64)
     n_strands = 0
     n_out = 0
-    fwd = np.empty((max_steps + 1, 3))
-    bwd = np.empty((max_steps + 1, 3))
-    scratch = np.empty((int(np.ceil(min_len / step)) + 2, 3))
-    for seed in seeds:
+    paths = np.empty((2, max_steps + 1, 3))
+    nv = np.zeros(2, np.int64)
+    for seed in seeds:  # the opacity priority queue
         if not alive[seed]:
             continue
         alive[seed] = False
-        nv = np.zeros(2, np.int64)
-        for side in range(2):
-            buf = fwd if side == 0 else bwd
-            sgn = 1.0 if side == 0 else -1.0
+        length = 0.0
+        for side in range(2):  # bidirectional: along +v, then -v
+            sgn = 1.0 - 2.0 * side
             px, py, pz = pts[seed, 0], pts[seed, 1], pts[seed, 2]
             vx, vy, vz = sgn * dirs[seed, 0], sgn * dirs[seed, 1], sgn * dirs[seed, 2]
-            buf[0, 0], buf[0, 1], buf[0, 2] = px, py, pz
+            paths[side, 0, 0], paths[side, 0, 1], paths[side, 0, 2] = px, py, pz
             n = 1
             for _ in range(max_steps):
-                qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
-                cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(
-                    qx,
-                    qy,
-                    qz,
-                    vx,
-                    vy,
-                    vz,
-                    pts,
-                    dirs,
-                    alpha,
-                    alive,
-                    order,
-                    start,
-                    origin,
-                    cell,
-                    dims,
-                    radius,
-                    cos_a,
-                    weighted,
-                )
-                if cnt == 0:
+                ok, nx, ny, nz, ux, uy, uz = _euler_step(px, py, pz, vx, vy, vz, F, P, alive)
+                if not ok:
                     break
-                if ux * vx + uy * vy + uz * vz < 0:
-                    ux, uy, uz = -ux, -uy, -uz
-                if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
-                    break
-                _suppress(
-                    px,
-                    py,
-                    pz,
-                    nx,
-                    ny,
-                    nz,
-                    ux,
-                    uy,
-                    uz,
-                    pts,
-                    dirs,
-                    alpha,
-                    alive,
-                    order,
-                    start,
-                    origin,
-                    cell,
-                    dims,
-                    step,
-                    radius,
-                    cos_a,
-                    weighted,
-                    r_c,
-                    cos_sim,
-                    min_len,
-                    crossing_aware,
-                    scratch,
-                )
+                _suppress(px, py, pz, nx, ny, nz, ux, uy, uz, F, P, alive, look_steps)
+                length += np.sqrt((nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2)
                 px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
-                buf[n, 0], buf[n, 1], buf[n, 2] = px, py, pz
+                paths[side, n, 0], paths[side, n, 1], paths[side, n, 2] = px, py, pz
                 n += 1
             nv[side] = n
         total = nv[0] + nv[1] - 1
-        length = 0.0
-        for i in range(1, nv[0]):
-            length += np.sqrt(((fwd[i] - fwd[i - 1]) ** 2).sum())
-        for i in range(1, nv[1]):
-            length += np.sqrt(((bwd[i] - bwd[i - 1]) ** 2).sum())
         if total < 2 or length < min_strand:
             continue
         if n_out + total > out.shape[0]:
             grown = np.empty((2 * out.shape[0] + total, 3))
             grown[:n_out] = out[:n_out]
             out = grown
-        # backward part reversed (without the seed), then the forward part
-        for i in range(nv[1] - 1, 0, -1):
-            out[n_out] = bwd[i]
+        for i in range(nv[1] - 1, 0, -1):  # the backward path reversed, without the seed
+            out[n_out] = paths[1, i]
             n_out += 1
         for i in range(nv[0]):
-            out[n_out] = fwd[i]
+            out[n_out] = paths[0, i]
             n_out += 1
         n_strands += 1
         offsets[n_strands] = n_out
@@ -454,16 +247,8 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
     alpha = np.ascontiguousarray(op.opacity, np.float64)
     grid = PointGrid(pts, max(cfg.radius_mm, cfg.cylinder_mm))
     seeds = np.argsort(-alpha, kind="stable")  # the opacity priority queue
-    out, offsets = _trace_all(
-        pts,
-        dirs,
-        alpha,
-        seeds,
-        grid.order,
-        grid.cell_start,
-        grid.origin,
-        grid.cell,
-        grid.dims,
+    field = (pts, dirs, alpha, grid.order, grid.cell_start, grid.origin, float(grid.cell), grid.dims)
+    params = (
         float(cfg.step_mm),
         float(cfg.radius_mm),
         float(np.cos(np.radians(cfg.angle_deg))),
@@ -472,7 +257,6 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
         float(np.cos(np.radians(cfg.parallel_deg))),
         float(cfg.min_crossing_mm),
         bool(cfg.crossing_aware),
-        int(cfg.max_steps),
-        float(cfg.min_strand_mm),
     )
+    out, offsets = _trace_all(field, params, seeds, int(cfg.max_steps), float(cfg.min_strand_mm))
     return Strands(out, offsets)

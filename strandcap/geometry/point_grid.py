@@ -28,11 +28,12 @@ class PointGrid:
             cell *= 1.5
         self.origin, self.cell = lo, cell
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
-        self.order, self.cell_start = _bucket(pts, lo, cell, self.dims)
+        self.order, self.cell_start = bucket_points(pts, lo, cell, self.dims)
 
 
 @numba.njit(cache=True)
-def _bucket(pts, lo, cell, dims):
+def bucket_points(pts, lo, cell, dims):
+    """Counting sort of ``pts (N, 3)`` into cells: ``(order (N,), cell_start (n_cells + 1,))``."""
     n = pts.shape[0]
     key = np.empty(n, np.int64)
     for i in range(n):
