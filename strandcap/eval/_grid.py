@@ -34,7 +34,7 @@ class SegmentGrid:
             cell *= 1.5
         self.origin, self.cell = lo, cell
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
-        self.packed, self.strand, self.index, self.cell_start = _build(
+        self.packed, self.cell_start = _build(
             seg_a,
             seg_b,
             seg_ta,
@@ -68,15 +68,13 @@ def _build(a, b, ta, tb, strand, index, lo, cell, dims):
     row of 16 per segment: strand id, arc index, -, start, direction, start/end tangents,
     squared length."""
     order, start = bucket_points(0.5 * (a + b), lo, cell, dims)
-    return (*_pack(order, a, b, ta, tb, strand, index), start)
+    return _pack(order, a, b, ta, tb, strand, index), start
 
 
 @numba.njit(cache=True)
 def _pack(order, a, b, ta, tb, strand, index):
     n = order.shape[0]
     packed = np.empty((n, 16), np.float32)
-    out_strand = np.empty(n, np.int64)
-    out_index = np.empty(n)
     for j in range(n):
         i = order[j]
         sq = 0.0
@@ -91,9 +89,7 @@ def _pack(order, a, b, ta, tb, strand, index):
         packed[j, 0] = strand[i]
         packed[j, 1] = index[i]
         packed[j, 2] = 0.0
-        out_strand[j] = strand[i]
-        out_index[j] = index[i]
-    return packed, out_strand, out_index
+    return packed
 
 
 @numba.njit(parallel=True, cache=True)
@@ -107,8 +103,6 @@ def match_strands(
     cell_start,
     packed,
     reach,
-    dst_strand,
-    dst_index,
     dists,
     angles,
     radius,
@@ -154,83 +148,36 @@ def match_strands(
         for s in range(blk * n_strands // n_blocks, (blk + 1) * n_strands // n_blocks):
             _strand(
                 s,
-                pts,
-                tans,
-                src_offsets,
-                origin,
-                cell,
-                dims,
-                cell_start,
-                packed,
-                reach,
-                dst_strand,
-                dst_index,
-                dists,
-                angles,
-                radius,
-                mode,
-                best_pred,
-                dst_counts,
-                matched,
-                best_strand,
-                best_count,
-                forward,
-                judged,
-                keys,
-                cnt,
-                f_pos,
-                l_pos,
-                f_arc,
-                l_arc,
-                pt_strands,
-                n_pt,
-                best_d,
-                best_s,
-                best_arc,
-                slot,
-                stamp,
+                (pts, tans, src_offsets),
+                (origin, cell, dims, cell_start, packed, reach),
+                (dists, angles, radius, mode),
+                (best_pred, matched, best_strand, best_count, forward, judged, dst_counts),
+                (
+                    keys,
+                    cnt,
+                    f_pos,
+                    l_pos,
+                    f_arc,
+                    l_arc,
+                    pt_strands,
+                    n_pt,
+                    best_d,
+                    best_s,
+                    best_arc,
+                    slot,
+                    stamp,
+                ),
             )
 
 
 @numba.njit(cache=True)
-def _strand(
-    s,
-    pts,
-    tans,
-    src_offsets,
-    origin,
-    cell,
-    dims,
-    cell_start,
-    packed,
-    reach,
-    dst_strand,
-    dst_index,
-    dists,
-    angles,
-    radius,
-    mode,
-    best_pred,
-    dst_counts,
-    matched,
-    best_strand,
-    best_count,
-    forward,
-    judged,
-    keys,
-    cnt,
-    f_pos,
-    l_pos,
-    f_arc,
-    l_arc,
-    pt_strands,
-    n_pt,
-    best_d,
-    best_s,
-    best_arc,
-    slot,
-    stamp,
-):
+def _strand(s, src, grid, thresholds, out, scratch):
+    """Match the points of source strand ``s`` and fold them into per-strand results."""
+    pts, tans, src_offsets = src
+    origin, cell, dims, cell_start, packed, reach = grid
+    dists, angles, radius, mode = thresholds
+    best_pred, matched, best_strand, best_count, forward, judged, dst_counts = out
+    keys, cnt, f_pos, l_pos, f_arc, l_arc, pt_strands, n_pt, best_d, best_s, best_arc, slot, stamp = scratch
     nt = dists.shape[0]
     cap = keys.shape[0]
     n_keys = 0

@@ -188,8 +188,6 @@ def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_
         grid.cell_start,
         grid.packed,
         grid.reach,
-        grid.strand,
-        grid.index,
         d_arr,
         a_arr,
         r,
