@@ -21,8 +21,10 @@ MAP_CAP = 8192
 class SegmentGrid:
     """Destination segments bucketed by the cell of their midpoint.
 
-    Attributes are reordered copies of the segment arrays plus ``cell_start`` (n_cells + 1,);
-    cells are as wide as the reach, so a query visits the 3^3 cells around it, culled by distance.
+    Attributes: ``packed (N, 16)`` float32 rows in cell order (strand id, arc index, -, start,
+    direction, start/end tangents, squared length), ``cell_start (n_cells + 1,)``, ``origin``,
+    ``cell``, ``dims``, ``reach``. Cells are as wide as the reach, so a query visits the 3^3
+    cells around it, culled by distance.
     """
 
     def __init__(self, seg_a, seg_b, seg_ta, seg_tb, seg_strand, seg_index, radius: float):
