@@ -109,3 +109,17 @@ def test_compiled_matcher_agrees_with_the_all_pairs_reference(seed):
     for f, r in zip(fast.scores, ref.scores, strict=True):
         assert (f.precision, f.recall, f.sc) == pytest.approx((r.precision, r.recall, r.sc), abs=1e-12)
         assert f.root_accuracy == pytest.approx(r.root_accuracy, abs=1e-12, nan_ok=True)
+
+
+def test_compiled_sample_arrays_match_polyline_reference():
+    from strandcap.core import polyline
+    from strandcap.eval.metrics import _Samples
+
+    gt = wavy_strands(7, seed=3)
+    s = _Samples(gt, 0.2)
+    np.testing.assert_allclose(s.tangents, polyline.tangents(s.points, s.offsets), atol=1e-12)
+    np.testing.assert_array_equal(s.strand, polyline.strand_index(s.offsets))
+    last = np.zeros(len(s.points), bool)
+    last[s.offsets[1:] - 1] = True
+    np.testing.assert_array_equal(s.seg_a, s.points[~last])
+    np.testing.assert_array_equal(s.seg_b, s.points[np.flatnonzero(~last) + 1])

@@ -27,9 +27,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
 
-from strandcap.core import Strands, polyline
+from strandcap.core import Strands
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
 from strandcap.geometry.curves import resample_spacing
@@ -81,19 +82,55 @@ class _Samples:
         self.points, self.offsets = resample_spacing(strands.points, strands.offsets, spacing)
         self.counts = np.diff(self.offsets)
         self.n_strands = len(self.counts)
-        self.strand = np.repeat(np.arange(self.n_strands), self.counts)
-        self.tangents = polyline.tangents(self.points, self.offsets)
-        self.index_in_strand = np.arange(len(self.points)) - self.offsets[:-1][self.strand]
-        # segments start at every point that is not a strand's last point
-        last = np.zeros(len(self.points), bool)
-        last[self.offsets[1:] - 1] = True
-        seg0 = np.flatnonzero(~last)
-        self.seg_a = self.points[seg0]
-        self.seg_b = self.points[seg0 + 1]
-        self.seg_strand = self.strand[seg0]
-        self.seg_index = self.index_in_strand[seg0]  # arc parameter in sample steps
-        self.seg_ta = self.tangents[seg0]
-        self.seg_tb = self.tangents[seg0 + 1]
+        (
+            self.tangents,
+            self.strand,
+            self.index_in_strand,
+            self.seg_a,
+            self.seg_b,
+            self.seg_ta,
+            self.seg_tb,
+            self.seg_strand,
+            self.seg_index,
+        ) = _sample_arrays(self.points, self.offsets)
+
+
+@numba.njit(cache=True)
+def _sample_arrays(points, offsets):
+    """Per point: unit tangent (central differences), strand id, index in strand; per segment:
+    end points, end tangents, strand id, start index (one pass; see polyline.tangents)."""
+    n, s = points.shape[0], offsets.shape[0] - 1
+    n_seg = n - s
+    tan = np.zeros((n, 3))
+    strand = np.empty(n, np.int64)
+    index = np.empty(n, np.int64)
+    seg_a, seg_b = np.empty((n_seg, 3)), np.empty((n_seg, 3))
+    seg_ta, seg_tb = np.empty((n_seg, 3)), np.empty((n_seg, 3))
+    seg_strand, seg_index = np.empty(n_seg, np.int64), np.empty(n_seg, np.int64)
+    for k in range(s):
+        a, b = offsets[k], offsets[k + 1]
+        for i in range(a, b):
+            strand[i] = k
+            index[i] = i - a
+            lo, hi = max(i - 1, a), min(i + 1, b - 1)
+            d0 = points[hi, 0] - points[lo, 0]
+            d1 = points[hi, 1] - points[lo, 1]
+            d2 = points[hi, 2] - points[lo, 2]
+            nn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if nn > 0:
+                tan[i, 0], tan[i, 1], tan[i, 2] = d0 / nn, d1 / nn, d2 / nn
+    j = 0
+    for k in range(s):
+        for i in range(offsets[k], offsets[k + 1] - 1):
+            for c in range(3):
+                seg_a[j, c] = points[i, c]
+                seg_b[j, c] = points[i + 1, c]
+                seg_ta[j, c] = tan[i, c]
+                seg_tb[j, c] = tan[i + 1, c]
+            seg_strand[j] = k
+            seg_index[j] = index[i]
+            j += 1
+    return tan, strand, index, seg_a, seg_b, seg_ta, seg_tb, seg_strand, seg_index
 
 
 def evaluate(
