@@ -140,8 +140,8 @@ def match_strands(
         f_arc = np.zeros((nt, cap))
         l_arc = np.zeros((nt, cap))
         pt_strands = np.empty((nt, 256), np.int64)  # distinct passing strands at one point
-        slot = np.full(n_dst, -1, np.int64)  # dst strand -> its entry in keys (dense map)
-        stamp = np.full((nt, n_dst), -1, np.int64)  # last src point that matched dst strand
+        slot = np.full(n_dst, -1, np.int32)  # dst strand -> its entry in keys (dense map)
+        stamp = np.full((nt, n_dst), -1, np.int32)  # last src point that matched dst strand
         n_pt = np.zeros(nt, np.int64)
         best_d = np.empty(nt)
         best_s = np.empty(nt, np.int64)
