@@ -50,7 +50,8 @@ class MeanShiftConfig:
         sigma_p_mm: spatial bandwidth (CT2Hair: 0.1 mm).
         sigma_d_deg: angular bandwidth (CT2Hair: 30 deg).
         radius_mm: neighbour search radius. CT2Hair uses 2 mm on CT scans; facial hair is
-            sparser and crosses more, so 0.4 mm (4 sigma_p) keeps neighbouring strands apart.
+            sparser and crosses more, so 0.2 mm (2 sigma_p) keeps neighbouring strands apart
+            (measured on the synthetic eyebrow: F1 at 0.1 mm 0.61 with 0.4 mm, 0.70 with 0.2).
         opacity_exponent: lambda in alpha^lambda (the paper gives none; 2 chosen).
         iterations: mean-shift iterations.
         opacity_weighting: the paper's opacity term; False is the ablation (lambda = 0).
@@ -58,7 +59,7 @@ class MeanShiftConfig:
 
     sigma_p_mm: float = 0.1
     sigma_d_deg: float = 30.0
-    radius_mm: float = 0.4
+    radius_mm: float = 0.2
     opacity_exponent: float = 2.0
     iterations: int = 3
     opacity_weighting: bool = True

@@ -56,7 +56,8 @@ class TraceConfig:
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
 TRACE_PRESETS = {
-    "eyebrow": TraceConfig(),
+    # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder
+    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06),
     "beard": TraceConfig(radius_mm=0.3),
     "mustache": TraceConfig(radius_mm=0.3),
     "stubble": TraceConfig(min_strand_mm=0.4),
