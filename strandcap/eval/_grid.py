@@ -116,8 +116,12 @@ def match_strands(
     best_count,
     forward,
     judged,
+    strand_order,
 ):
     """Match every source point to destination segments and reduce per source strand.
+
+    Source strands are processed in ``strand_order`` (spatially sorted, so consecutive strands
+    read neighbouring grid cells and stay in cache).
 
     mode 0 (GT -> pred): ``best_strand[t, s]``/``best_count[t, s]``: the destination strand that
     matches the most points of source strand s at threshold t.
@@ -147,7 +151,8 @@ def match_strands(
         best_s = np.empty(nt, np.int64)
         best_arc = np.empty(nt)
         # contiguous strand ranges per block: neighbouring strands share grid cells in cache
-        for s in range(blk * n_strands // n_blocks, (blk + 1) * n_strands // n_blocks):
+        for r in range(blk * n_strands // n_blocks, (blk + 1) * n_strands // n_blocks):
+            s = strand_order[r]
             _strand(
                 s,
                 (pts, tans, src_offsets),

@@ -215,6 +215,12 @@ def _check_float32_ids(samples) -> None:
 def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_count, forward, judged):
     _check_float32_ids(dst)
     grid = SegmentGrid(dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, dst.seg_strand, dst.seg_index, r)
+    # visit source strands in the grid's cell order of their middle point (cache locality)
+    mid = src.points[(src.offsets[:-1] + src.offsets[1:] - 1) // 2]
+    ijk = np.clip(((mid - grid.origin) / grid.cell).astype(np.int64), 0, grid.dims - 1)
+    strand_order = np.argsort(
+        (ijk[:, 0] * grid.dims[1] + ijk[:, 1]) * grid.dims[2] + ijk[:, 2], kind="stable"
+    )
     match_strands(
         src.points,
         src.tangents,
@@ -236,6 +242,7 @@ def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_
         best_count,
         forward,
         judged,
+        strand_order,
     )
 
 
