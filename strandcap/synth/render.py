@@ -73,6 +73,21 @@ def _write_curves(path: Path, strands: Strands, default_width: float = 0.07) -> 
     path.write_text("\n\n".join(out) + "\n")
 
 
+def _ply_shape(path: Path, color, roughness: float, specular: float) -> dict:
+    """A PLY mesh with a principled BSDF (smooth vertex normals)."""
+    return {
+        "type": "ply",
+        "filename": str(path),
+        "face_normals": False,
+        "bsdf": {
+            "type": "principled",
+            "base_color": {"type": "rgb", "value": list(color)},
+            "roughness": roughness,
+            "specular": specular,
+        },
+    }
+
+
 def mitsuba_sensor(cameras: Cameras, cam: int, spp: int) -> dict:
     w, h = int(cameras.widths[cam]), int(cameras.heights[cam])
     K = cameras.Ks[cam]
@@ -121,30 +136,11 @@ def render_photographs(
             "type": "scene",
             "integrator": {"type": "path", "max_depth": cfg.max_depth},
             "light": {"type": "constant", "radiance": {"type": "rgb", "value": cfg.light}},
-            "skin": {
-                "type": "ply",
-                "filename": str(tmp / "skin.ply"),
-                "face_normals": False,
-                "bsdf": {
-                    "type": "principled",
-                    "base_color": {"type": "rgb", "value": list(cfg.skin_color)},
-                    "roughness": 0.55,
-                    "specular": 0.35,
-                },
-            },
+            "skin": _ply_shape(tmp / "skin.ply", cfg.skin_color, roughness=0.55, specular=0.35),
         }
         if eyes is not None and eyes.n_faces:
             _write_ply(tmp / "eyes.ply", eyes)
-            scene["eyes"] = {
-                "type": "ply",
-                "filename": str(tmp / "eyes.ply"),
-                "bsdf": {
-                    "type": "principled",
-                    "base_color": {"type": "rgb", "value": [0.75, 0.72, 0.7]},
-                    "roughness": 0.1,
-                    "specular": 0.6,
-                },
-            }
+            scene["eyes"] = _ply_shape(tmp / "eyes.ply", (0.75, 0.72, 0.7), roughness=0.1, specular=0.6)
         if strands is not None and strands.n_strands:
             _write_curves(tmp / "hair.txt", strands)
             scene["hair"] = {
