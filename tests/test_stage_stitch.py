@@ -40,3 +40,16 @@ def test_one_to_one_matching_links_the_best_continuation():
     assert s.n_strands == 2
     longest = s[np.argmax(s.arc_lengths())].strand(0)
     assert np.abs(longest[:, 1]).max() < 1e-6  # a joined the straight continuation
+
+
+def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
+    from strandcap.stages.tracing.stitch import enclosed_prune
+
+    long = np.c_[np.linspace(0, 10, 34), np.zeros(34), np.zeros(34)]
+    inside = np.c_[np.linspace(3, 6, 11), np.full(11, 0.05), np.zeros(11)]
+    crossing = np.c_[np.full(11, 5.0), np.linspace(-1.5, 1.5, 11), np.zeros(11)]
+    apart = np.c_[np.linspace(3, 6, 11), np.full(11, 0.5), np.zeros(11)]
+    s, dropped = enclosed_prune(Strands.from_list([long, inside, crossing, apart]), StitchConfig())
+    assert dropped == 1 and s.n_strands == 3
+    kept_y = sorted(float(np.abs(p[:, 1]).max()) for p in s)
+    assert kept_y == pytest.approx([0.0, 0.5, 1.5])

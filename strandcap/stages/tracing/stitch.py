@@ -1,11 +1,15 @@
-"""Stage II.3 stitching (paper section 3.2): TipLink joins compatible strand ends under a
-one-to-one matching, repeated until nothing changes (at most ``rounds`` times).
+"""Stage II.3 stitching (paper section 3.2): EnclosedPrune then TipLink, repeated until nothing
+changes (at most ``rounds`` times).
+
+EnclosedPrune removes a strand when nearly all of it runs along one longer strand: its points
+lie within ``enclosed_mm`` of that strand, with consistent tangents (< ``enclosed_deg``), in
+monotonic order along it (projection monotonicity).
 
 Two ends link when they are within ``link_mm``, their outward tangents are nearly opposite
 (< ``angle_deg`` from anti-parallel) and the gap continues both strands (the gap direction is
 within ``angle_deg`` of each outward tangent). Pairs are taken greedily by a score mixing gap
 length and bending, each end at most once (one-to-one), so a crossing cannot be bridged twice.
-EnclosedPrune and OverlapMerge follow in a later step.
+OverlapMerge follows in a later step.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from strandcap.core import Strands
+from strandcap.core import Strands, polyline
 
 
 @dataclass
@@ -24,6 +28,9 @@ class StitchConfig:
 
     Attributes:
         link_mm: largest gap bridged between two ends (chosen: a few Euler steps).
+        enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
+            points lie (this fraction of them) within enclosed_mm of one longer strand, with
+            tangents within enclosed_deg and in monotonic order along it.
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
@@ -33,6 +40,9 @@ class StitchConfig:
     angle_deg: float = 30.0
     tangent_mm: float = 0.6
     rounds: int = 30
+    enclosed_mm: float = 0.15
+    enclosed_deg: float = 20.0
+    enclosed_fraction: float = 0.9
 
 
 def _end_tangents(s: Strands, tangent_mm: float):
@@ -41,8 +51,6 @@ def _end_tangents(s: Strands, tangent_mm: float):
     p = s.points.astype(np.float64)
     o = s.offsets
     # index of the point ~tangent_mm in from each end (vectorised via cumulative arc length)
-    from strandcap.core import polyline
-
     c = polyline.cumulative_arc_length(s.points, o)
     L = c[o[1:] - 1]
     base = np.zeros(s.n_strands)
@@ -131,11 +139,62 @@ def _assemble(s: Strands, partner: np.ndarray) -> Strands:
     return Strands.from_list(polys)
 
 
+def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """Drop strands almost entirely contained in a longer strand: ``(kept, number dropped)``."""
+    if s.n_strands < 2:
+        return s, 0
+    pts = s.points.astype(np.float64)
+    tan = s.tangents().astype(np.float64)
+    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    pos = np.arange(s.n_points) - s.offsets[:-1][sid]
+    length = s.arc_lengths()
+    seg = polyline.segment_lengths(s.points, s.offsets)  # within strands only
+    reach = cfg.enclosed_mm + 0.5 * (float(seg.max()) if len(seg) else 0.0)
+    k = min(12, s.n_points)
+    dist, idx = cKDTree(pts).query(pts, k=k, distance_upper_bound=reach, workers=-1)
+    rows = np.broadcast_to(np.arange(s.n_points)[:, None], idx.shape)
+    ok = np.isfinite(dist)
+    rows, idx = rows[ok], idx[ok]
+    other = sid[idx]
+    ok = (other != sid[rows]) & (length[other] > length[sid[rows]])
+    ok &= np.abs(np.sum(tan[rows] * tan[idx], 1)) > np.cos(np.radians(cfg.enclosed_deg))
+    rows, idx, other = rows[ok], idx[ok], other[ok]
+    if not len(rows):
+        return s, 0
+    # the closest covering point of each (point, longer strand)
+    key = rows * s.n_strands + other
+    d = np.linalg.norm(pts[rows] - pts[idx], axis=1)
+    order = np.lexsort((d, key))
+    first = np.ones(len(order), bool)
+    first[1:] = key[order][1:] != key[order][:-1]
+    sel = order[first]
+    rows, other, along = rows[sel], other[sel], pos[idx[sel]]
+    pair = sid[rows] * s.n_strands + other
+    order = np.lexsort((pos[rows], pair))  # per pair, in the short strand's point order
+    pair, along = pair[order], along[order]
+    uniq, start, count = np.unique(pair, return_index=True, return_counts=True)
+    short = uniq // s.n_strands
+    covered = count / s.counts[short]
+    steps = np.diff(along)
+    same = np.r_[pair[1:] == pair[:-1], False][:-1] if len(pair) > 1 else np.zeros(0, bool)
+    up = np.zeros(len(uniq))
+    down = np.zeros(len(uniq))
+    grp = np.searchsorted(uniq, pair[:-1]) if len(pair) > 1 else np.zeros(0, np.int64)
+    np.add.at(up, grp[same], (steps[same] > 0).astype(float))
+    np.add.at(down, grp[same], (steps[same] < 0).astype(float))
+    monotonic = np.maximum(up, down) >= 0.9 * np.maximum(count - 1, 1)
+    drop_pair = (covered >= cfg.enclosed_fraction) & monotonic
+    drop = np.zeros(s.n_strands, bool)
+    drop[short[drop_pair]] = True
+    return s[~drop], int(drop.sum())
+
+
 def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
-    """Repeat TipLink until no link is made or ``cfg.rounds`` rounds have run."""
+    """Repeat EnclosedPrune and TipLink until nothing changes or ``cfg.rounds`` rounds ran."""
     cfg = cfg or StitchConfig()
     for _ in range(cfg.rounds):
+        s, pruned = enclosed_prune(s, cfg)
         s, links = tip_link_round(s, cfg)
-        if links == 0:
+        if links == 0 and pruned == 0:
             break
     return s
