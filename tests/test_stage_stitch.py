@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from strandcap.core import Strands
-from strandcap.stages.tracing.stitch import StitchConfig, stitch
+from strandcap.stages.tracing.stitching import StitchConfig, stitch
 
 
 def curve(n=90):
@@ -43,7 +43,7 @@ def test_one_to_one_matching_links_the_best_continuation():
 
 
 def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
-    from strandcap.stages.tracing.stitch import enclosed_prune
+    from strandcap.stages.tracing.stitching import enclosed_prune
 
     long = np.c_[np.linspace(0, 10, 34), np.zeros(34), np.zeros(34)]
     inside = np.c_[np.linspace(3, 6, 11), np.full(11, 0.05), np.zeros(11)]
@@ -53,3 +53,17 @@ def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
     assert dropped == 1 and s.n_strands == 3
     kept_y = sorted(float(np.abs(p[:, 1]).max()) for p in s)
     assert kept_y == pytest.approx([0.0, 0.5, 1.5])
+
+
+def test_overlap_merge_fuses_strands_that_trace_the_same_hair():
+    from strandcap.stages.tracing.stitching import overlap_merge
+
+    c = curve(100)
+    a = c[:60]  # 0 .. 59
+    b = c[45:] + [0, 0.03, 0]  # overlaps a over 15 points, slightly offset
+    s, merges = overlap_merge(Strands.from_list([b[::-1], a]), StitchConfig())
+    assert merges == 1 and s.n_strands == 1
+    full = Strands.from_list([c]).arc_lengths()[0]
+    assert s.arc_lengths()[0] == pytest.approx(full, rel=0.05)
+    x = s.strand(0)[:, 0]
+    assert np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import OrientedPoints
-from strandcap.stages.tracing.trace import TRACE_PRESETS, TraceConfig, trace
 
 
 def line_points(start, direction, length, spacing=0.1, noise=0.0, opacity=0.9, rng=None):

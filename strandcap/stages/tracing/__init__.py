@@ -1,7 +1,8 @@
 """Stage II: from Gaussians to strands (paper section 3.2): filtering, needle splitting and
 opacity-weighted mean-shift (II.1), crossing-aware Euler tracing (II.2) and TipLink stitching
-(II.3, with EnclosedPrune; OverlapMerge is still to come)."""
+(II.3: EnclosedPrune, TipLink, OverlapMerge)."""
 
+from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
     FilterConfig,
     MeanShiftConfig,
@@ -11,8 +12,7 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
-from strandcap.stages.tracing.stitch import StitchConfig, enclosed_prune, stitch
-from strandcap.stages.tracing.trace import TRACE_PRESETS, TraceConfig, trace
+from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
 
 __all__ = [
     "TRACE_PRESETS",
@@ -23,6 +23,7 @@ __all__ = [
     "OrientedPoints",
     "effective_rank",
     "enclosed_prune",
+    "overlap_merge",
     "filter_mask",
     "mean_shift",
     "split_needles",

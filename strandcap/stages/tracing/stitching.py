@@ -1,5 +1,5 @@
-"""Stage II.3 stitching (paper section 3.2): EnclosedPrune then TipLink, repeated until nothing
-changes (at most ``rounds`` times).
+"""Stage II.3 stitching (paper section 3.2): OverlapMerge(TipLink(EnclosedPrune(strands))),
+repeated until nothing changes (at most ``rounds`` times).
 
 EnclosedPrune removes a strand when nearly all of it runs along one longer strand: its points
 lie within ``enclosed_mm`` of that strand, with consistent tangents (< ``enclosed_deg``), in
@@ -9,7 +9,8 @@ Two ends link when they are within ``link_mm``, their outward tangents are nearl
 (< ``angle_deg`` from anti-parallel) and the gap continues both strands (the gap direction is
 within ``angle_deg`` of each outward tangent). Pairs are taken greedily by a score mixing gap
 length and bending, each end at most once (one-to-one), so a crossing cannot be bridged twice.
-OverlapMerge follows in a later step.
+OverlapMerge fuses two strands whose ends run along each other (same proximity, tangent and
+monotonicity tests), keeping the longer strand plus the shorter one's remainder.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ class StitchConfig:
         enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
             points lie (this fraction of them) within enclosed_mm of one longer strand, with
             tangents within enclosed_deg and in monotonic order along it.
+        min_overlap_points: OverlapMerge fuses two strands whose ends run together over at
+            least this many points.
+        min_change_fraction: stop early once a round changes fewer than this fraction of the
+            strands (later rounds only touch a handful and cost as much as the first).
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
@@ -43,6 +48,8 @@ class StitchConfig:
     enclosed_mm: float = 0.15
     enclosed_deg: float = 20.0
     enclosed_fraction: float = 0.9
+    min_overlap_points: int = 3
+    min_change_fraction: float = 1e-3
 
 
 def _end_tangents(s: Strands, tangent_mm: float):
@@ -139,10 +146,13 @@ def _assemble(s: Strands, partner: np.ndarray) -> Strands:
     return Strands.from_list(polys)
 
 
-def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
-    """Drop strands almost entirely contained in a longer strand: ``(kept, number dropped)``."""
+def _overlap_runs(s: Strands, cfg: StitchConfig):
+    """Where each strand runs along a longer one (proximity within ``enclosed_mm``, tangents
+    within ``enclosed_deg``). Per (short, long) pair: the number of covered points of the short
+    strand, its first/last covered point, the matching positions on the long strand, and
+    whether those positions are monotonic (projection monotonicity). None if no pair."""
     if s.n_strands < 2:
-        return s, 0
+        return None
     pts = s.points.astype(np.float64)
     tan = s.tangents().astype(np.float64)
     sid = np.repeat(np.arange(s.n_strands), s.counts)
@@ -150,8 +160,7 @@ def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     length = s.arc_lengths()
     seg = polyline.segment_lengths(s.points, s.offsets)  # within strands only
     reach = cfg.enclosed_mm + 0.5 * (float(seg.max()) if len(seg) else 0.0)
-    k = min(12, s.n_points)
-    dist, idx = cKDTree(pts).query(pts, k=k, distance_upper_bound=reach, workers=-1)
+    dist, idx = cKDTree(pts).query(pts, k=min(12, s.n_points), distance_upper_bound=reach, workers=-1)
     rows = np.broadcast_to(np.arange(s.n_points)[:, None], idx.shape)
     ok = np.isfinite(dist)
     rows, idx = rows[ok], idx[ok]
@@ -160,41 +169,100 @@ def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     ok &= np.abs(np.sum(tan[rows] * tan[idx], 1)) > np.cos(np.radians(cfg.enclosed_deg))
     rows, idx, other = rows[ok], idx[ok], other[ok]
     if not len(rows):
-        return s, 0
+        return None
     # the closest covering point of each (point, longer strand)
     key = rows * s.n_strands + other
-    d = np.linalg.norm(pts[rows] - pts[idx], axis=1)
-    order = np.lexsort((d, key))
+    order = np.lexsort((np.linalg.norm(pts[rows] - pts[idx], axis=1), key))
     first = np.ones(len(order), bool)
     first[1:] = key[order][1:] != key[order][:-1]
     sel = order[first]
     rows, other, along = rows[sel], other[sel], pos[idx[sel]]
     pair = sid[rows] * s.n_strands + other
     order = np.lexsort((pos[rows], pair))  # per pair, in the short strand's point order
-    pair, along = pair[order], along[order]
+    pair, along, at = pair[order], along[order], pos[rows][order]
     uniq, start, count = np.unique(pair, return_index=True, return_counts=True)
-    short = uniq // s.n_strands
-    covered = count / s.counts[short]
+    end = start + count - 1
+    same = pair[1:] == pair[:-1]
+    grp = np.searchsorted(uniq, pair[:-1])
     steps = np.diff(along)
-    same = np.r_[pair[1:] == pair[:-1], False][:-1] if len(pair) > 1 else np.zeros(0, bool)
-    up = np.zeros(len(uniq))
-    down = np.zeros(len(uniq))
-    grp = np.searchsorted(uniq, pair[:-1]) if len(pair) > 1 else np.zeros(0, np.int64)
-    np.add.at(up, grp[same], (steps[same] > 0).astype(float))
-    np.add.at(down, grp[same], (steps[same] < 0).astype(float))
-    monotonic = np.maximum(up, down) >= 0.9 * np.maximum(count - 1, 1)
-    drop_pair = (covered >= cfg.enclosed_fraction) & monotonic
+    up = np.bincount(grp[same], weights=(steps[same] > 0), minlength=len(uniq))
+    down = np.bincount(grp[same], weights=(steps[same] < 0), minlength=len(uniq))
+    return {
+        "short": uniq // s.n_strands,
+        "long": uniq % s.n_strands,
+        "count": count,
+        "s_first": at[start],
+        "s_last": at[end],
+        "t_first": along[start],
+        "t_last": along[end],
+        "monotonic": np.maximum(up, down) >= 0.9 * np.maximum(count - 1, 1),
+    }
+
+
+def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """Drop strands almost entirely contained in a longer strand: ``(kept, number dropped)``."""
+    runs = _overlap_runs(s, cfg)
+    if runs is None:
+        return s, 0
+    covered = runs["count"] / s.counts[runs["short"]]
     drop = np.zeros(s.n_strands, bool)
-    drop[short[drop_pair]] = True
+    drop[runs["short"][(covered >= cfg.enclosed_fraction) & runs["monotonic"]]] = True
     return s[~drop], int(drop.sum())
 
 
+def overlap_merge(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """Fuse strand pairs whose ends trace the same hair: the shorter strand's end runs along
+    the longer strand's end; the union keeps the longer strand and the short one's remainder.
+    Each strand merges at most once per call. Returns ``(strands, number of merges)``."""
+    runs = _overlap_runs(s, cfg)
+    if runs is None:
+        return s, 0
+    a, b, cnt = runs["short"], runs["long"], runs["count"]
+    na, nb = s.counts[a], s.counts[b]
+    s0, s1 = runs["s_first"], runs["s_last"]
+    t0, t1 = runs["t_first"], runs["t_last"]
+    contiguous = cnt >= 0.8 * (s1 - s0 + 1)
+    at_a_end = (s0 <= 1) | (s1 >= na - 2)
+    at_b_end = (np.minimum(t0, t1) <= 1) | (np.maximum(t0, t1) >= nb - 2)
+    partial = (cnt / na < cfg.enclosed_fraction) & (cnt >= cfg.min_overlap_points)
+    cand = np.flatnonzero(runs["monotonic"] & contiguous & at_a_end & at_b_end & partial)
+    if not cand.size:
+        return s, 0
+    used = np.zeros(s.n_strands, bool)
+    merged = []
+    for k in cand[np.argsort(-cnt[cand], kind="stable")].tolist():
+        ia, ib = int(a[k]), int(b[k])
+        if used[ia] or used[ib]:
+            continue
+        pa, pb = s.strand(ia), s.strand(ib)
+        # orient b so the overlap is at its tail, a so the overlap is at its head
+        b_rev = min(t0[k], t1[k]) <= 1 and max(t0[k], t1[k]) < nb[k] - 2
+        a_rev = s0[k] > 1
+        if b_rev:
+            pb = pb[::-1]
+        if a_rev:
+            pa = pa[::-1]
+        lo, hi = (s0[k], s1[k]) if not a_rev else (na[k] - 1 - s1[k], na[k] - 1 - s0[k])
+        # along b (after orientation) the run must advance as a advances: one hair, not a fold
+        tb0 = (nb[k] - 1 - t0[k]) if b_rev else t0[k]
+        tb1 = (nb[k] - 1 - t1[k]) if b_rev else t1[k]
+        if (tb1 - tb0) * (-1 if a_rev else 1) <= 0 or lo > 1:
+            continue
+        merged.append(np.concatenate([pb, pa[hi + 1 :]]))
+        used[ia] = used[ib] = True
+    if not merged:
+        return s, 0
+    return Strands.concatenate([s[~used], Strands.from_list(merged)]), len(merged)
+
+
 def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
-    """Repeat EnclosedPrune and TipLink until nothing changes or ``cfg.rounds`` rounds ran."""
+    """OverlapMerge(TipLink(EnclosedPrune(strands))), repeated until nothing changes or
+    ``cfg.rounds`` rounds have run (paper: 30)."""
     cfg = cfg or StitchConfig()
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg)
         s, links = tip_link_round(s, cfg)
-        if links == 0 and pruned == 0:
+        s, merges = overlap_merge(s, cfg)
+        if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
     return s
