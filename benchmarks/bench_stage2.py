@@ -1,7 +1,7 @@
 """Stage II as it stands (issue 4, in progress): filtering -> split -> mean-shift -> trace ->
-TipLink on stage-I-like Gaussians from the synthetic grooms. Prints per-step timings and the
-paper-style scores against the ground truth (strands are not grounded yet, so root accuracy is
-chance level here).
+stitching, and for beards stage III grounding (steps III.1-III.2, with the normal-only ablation),
+on stage-I-like Gaussians from the synthetic grooms. Prints per-step timings and the paper-style
+scores against the ground truth.
 
     .venv/bin/python benchmarks/bench_stage2.py [groom ...]
 """
@@ -17,6 +17,7 @@ from common import peak_rss_mb, report  # noqa: E402
 
 from strandcap.eval import evaluate  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.stages.grounding import BeardGroundingConfig, ground_beard  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
     TRACE_PRESETS,
     FilterConfig,
@@ -60,6 +61,21 @@ def run(groom: str, skin, q):
     mark("trace")
     s = stitch(s)
     mark("stitch")
+    grounded = ""
+    if hair in ("beard", "mustache"):
+        s = ground_beard(s, skin, (0.0, -1.0, 0.0), BeardGroundingConfig(region=hair), q)
+        mark("ground")
+        normal_only = ground_beard(
+            s.reverse(), skin, (0.0, -1.0, 0.0), BeardGroundingConfig(region=hair, use_gravity=False), q
+        )
+        ev_n = evaluate(normal_only, gt, region=hair)
+        grounded = (
+            f"; {100 * s.grounded.mean():.0f}% rooted on the skin; root accuracy "
+            + " / ".join(f"{x.root_accuracy:.3f}" for x in evaluate(s, gt, region=hair).scores)
+            + " (normal-only ablation "
+            + " / ".join(f"{x.root_accuracy:.3f}" for x in ev_n.scores)
+            + ")"
+        )
     ev = evaluate(s, gt, region=hair)
     scores = " / ".join(f"{x.f1:.3f}, {x.sc:.3f}" for x in ev.scores)
     paper = PAPER.get(hair if hair != "mustache" else "beard")
@@ -68,7 +84,7 @@ def run(groom: str, skin, q):
     return {
         "benchmark": f"{groom}: {len(g)} Gaussians -> {len(op)} points -> {s.n_strands} strands "
         f"(GT {gt.n_strands}); {timing}",
-        "value": f"F1, SC {scores}",
+        "value": f"F1, SC {scores}{grounded}",
         "goal": f"paper {paper_txt}",
         "evaluation": ev.to_dict(),
         "seconds": sum(steps.values()),

@@ -52,7 +52,7 @@ class StitchConfig:
     min_change_fraction: float = 1e-3
 
 
-def _end_tangents(s: Strands, tangent_mm: float):
+def end_tangents(s: Strands, tangent_mm: float):
     """Outward unit tangents at both ends: ``(head (S, 3), tail (S, 3))``."""
     heads, tails = [], []
     p = s.points.astype(np.float64)
@@ -80,7 +80,7 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if multi.sum() < 2:
         return s, 0
     n = s.n_strands
-    head_t, tail_t = _end_tangents(s, cfg.tangent_mm)
+    head_t, tail_t = end_tangents(s, cfg.tangent_mm)
     # end e = 2 * strand + (0 head, 1 tail)
     pos = np.empty((2 * n, 3))
     out = np.empty((2 * n, 3))
