@@ -127,7 +127,7 @@ def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file 
             )
             return
         kind = _kind_of(path)
-        if path.suffix.lower() == ".obj" and b"\nf " in path.read_bytes()[: 1 << 20]:
+        if path.suffix.lower() == ".obj" and b"\nf " in path.open("rb").read(1 << 20):
             kind = "mesh"
         obj = registry.read(kind, path)
         typer.echo(f"{path}: {obj}")

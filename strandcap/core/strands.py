@@ -84,8 +84,7 @@ class Strands:
     @staticmethod
     def _per_strand(name, value, dtype, shape, s, fill):
         if value is None:
-            full = (s,) + tuple(3 if d is None and i else d for i, d in enumerate(shape))[1:]
-            return np.full(full, fill, dtype=dtype)
+            return np.full((s, *shape[1:]), fill, dtype=dtype)
         arr = as_array(name, value, dtype, shape, finite=False, owner="Strands")
         check_len(name, arr, s, "strands", "Strands")
         return arr
@@ -302,8 +301,7 @@ def _resample_attributes(strands, packed, new_offsets, n_points, spacing):
     sid = np.repeat(np.arange(strands.n_strands), counts)
     k = np.arange(new_offsets[-1]) - new_offsets[:-1][sid]
     targets = k / np.maximum(counts[sid] - 1, 1) * lengths[sid]
-    # Treat (arc, attribute) as a polyline coordinate to reuse the sampler: put arc length in
-    # an extra dimension is unnecessary; sample attributes by arc length directly instead.
+    # the same global non-decreasing arc-length key as polyline._sample, one np.interp per column
     base = np.zeros(lengths.size)
     np.cumsum(lengths[:-1] + 1.0, out=base[1:])
     key = c + np.repeat(base, strands.counts)

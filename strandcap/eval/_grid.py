@@ -95,32 +95,13 @@ def _pack(order, a, b, ta, tb, strand, index):
 
 
 @numba.njit(parallel=True, cache=True)
-def match_strands(
-    pts,
-    tans,
-    src_offsets,
-    origin,
-    cell,
-    dims,
-    cell_start,
-    packed,
-    reach,
-    dists,
-    angles,
-    radius,
-    mode,
-    best_pred,
-    dst_counts,
-    matched,
-    best_strand,
-    best_count,
-    forward,
-    judged,
-    strand_order,
-):
+def match_strands(src, grid, thresholds, out, strand_order):
     """Match every source point to destination segments and reduce per source strand.
 
-    Source strands are processed in ``strand_order`` (spatially sorted, so consecutive strands
+    Arguments are tuples: ``src = (points, tangents, offsets)``, ``grid = (origin, cell, dims,
+    cell_start, packed, reach)`` of a :class:`SegmentGrid`, ``thresholds = (dists, angles,
+    radius, mode)``, ``out = (best_pred, matched, best_strand, best_count, forward, judged,
+    dst_counts)``. Source strands are processed in ``strand_order`` (spatially sorted, so consecutive strands
     read neighbouring grid cells and stay in cache).
 
     mode 0 (GT -> pred): ``best_strand[t, s]``/``best_count[t, s]``: the destination strand that
@@ -130,7 +111,9 @@ def match_strands(
     of g than its last (its closest matches); ``judged[t, g]`` marks it computed.
     ``matched[t, i]`` flags source points matched at threshold t in both modes.
     """
-    nt = dists.shape[0]
+    src_offsets = src[2]
+    nt = thresholds[0].shape[0]
+    dst_counts = out[6]
     n_strands = src_offsets.shape[0] - 1
     n_blocks = min(n_strands, 64)
     n_dst = dst_counts.shape[0]
@@ -155,10 +138,10 @@ def match_strands(
             s = strand_order[r]
             _strand(
                 s,
-                (pts, tans, src_offsets),
-                (origin, cell, dims, cell_start, packed, reach),
-                (dists, angles, radius, mode),
-                (best_pred, matched, best_strand, best_count, forward, judged, dst_counts),
+                src,
+                grid,
+                thresholds,
+                out,
                 (
                     keys,
                     cnt,

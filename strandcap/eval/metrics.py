@@ -222,26 +222,10 @@ def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_
         (ijk[:, 0] * grid.dims[1] + ijk[:, 1]) * grid.dims[2] + ijk[:, 2], kind="stable"
     )
     match_strands(
-        src.points,
-        src.tangents,
-        src.offsets,
-        grid.origin,
-        grid.cell,
-        grid.dims,
-        grid.cell_start,
-        grid.packed,
-        grid.reach,
-        d_arr,
-        a_arr,
-        r,
-        mode,
-        best_pred,
-        dst.counts.astype(np.int64),
-        matched,
-        best_strand,
-        best_count,
-        forward,
-        judged,
+        (src.points, src.tangents, src.offsets),
+        (grid.origin, grid.cell, grid.dims, grid.cell_start, grid.packed, grid.reach),
+        (d_arr, a_arr, r, mode),
+        (best_pred, matched, best_strand, best_count, forward, judged, dst.counts.astype(np.int64)),
         strand_order,
     )
 

@@ -425,8 +425,8 @@ def write_capture(capture: Capture, folder: str | os.PathLike, overwrite: bool =
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
     try:
         views = []
+        (tmp / "images").mkdir()
         for v, i in zip(capture.views, range(len(capture.cameras)), strict=True):
-            (tmp / "images").mkdir(exist_ok=True)
             write_image(tmp / "images" / f"{v.name}.png", v.image)
             mattes = {}
             for region, m in v.mattes.items():

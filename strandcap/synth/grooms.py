@@ -162,7 +162,7 @@ def _rotate_toward(d, target, angle):
     return _normalize(np.cos(a) * d + np.sin(a) * t)
 
 
-def growth_directions(style: GroomStyle, roots, normals, gravity, mesh: HeadMesh, rng):
+def growth_directions(style: GroomStyle, roots, normals, gravity, rng):
     """In-skin growth direction ``(n, 3)`` per root (unit, tangent to the skin)."""
     x = roots[:, 0]
     n = len(roots)
@@ -200,15 +200,14 @@ def grow(
     rng = np.random.default_rng(seed)
     q = query or MeshQuery(mesh)
     g = _normalize(np.asarray(gravity, np.float64)[None])[0]
-    faces = area_faces(mesh, style.areas)
     if style.hair_type == "eyelash":
-        face, bary = _lid_margin_roots(mesh, style, rng, q)
+        face, bary = _lid_margin_roots(mesh, style, rng)
     else:
-        face, bary = sample_roots(mesh, faces, style.count, rng)
+        face, bary = sample_roots(mesh, area_faces(mesh, style.areas), style.count, rng)
     n = len(face)
     roots = mesh.point_at(face, bary)
     normals = mesh.normal_at(face, bary)
-    tangent = growth_directions(style, roots, normals, g, mesh, rng)
+    tangent = growth_directions(style, roots, normals, g, rng)
     elev = np.radians(rng.uniform(*style.elevation_deg, n))
     if style.hair_type == "eyelash":
         upper = np.isin(face, area_faces(mesh, ("upper_lid_l", "upper_lid_r")))
@@ -283,15 +282,16 @@ def _push_out(p, q: MeshQuery, min_clearance: float) -> None:
         p[bad] = r.points[bad] + r.normals[bad] * min_clearance
 
 
-def _lid_margin_roots(mesh: HeadMesh, style: GroomStyle, rng, q: MeshQuery):
+def _lid_margin_roots(mesh: HeadMesh, style: GroomStyle, rng):
     """Eyelash roots in rows along the lid margins (the lid faces nearest the eye opening)."""
     out_f, out_b = [], []
     per = style.count // 4
+    centres = mesh.triangles().mean(1)
     for name in ("upper_lid_l", "upper_lid_r", "lower_lid_l", "lower_lid_r"):
         faces = area_faces(mesh, (name,))
         if faces.size == 0:
             continue
-        c = mesh.triangles()[faces].mean(1)
+        c = centres[faces]
         eye_x = np.sign(c[:, 0].mean()) * 31.0
         # distance from the eye's optical axis: the margin is the innermost ring of the lid
         r = np.hypot(c[:, 0] - eye_x, c[:, 1])

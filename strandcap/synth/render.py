@@ -93,7 +93,8 @@ def mitsuba_sensor(cameras: Cameras, cam: int, spp: int) -> dict:
     K = cameras.Ks[cam]
     fov = np.degrees(2 * np.arctan(w / (2 * K[0, 0])))
     to_world = cameras.c2w[cam] @ CV_TO_MITSUBA
-    mi = __import__("mitsuba")
+    import mitsuba as mi
+
     return {
         "type": "perspective",
         "fov": float(fov),
