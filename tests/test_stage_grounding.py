@@ -1,11 +1,25 @@
 """Stage III beard grounding: roots at the skin end, voting for strands off the skin."""
 
 import numpy as np
+import pytest
 
-from strandcap.core import Strands
+from strandcap.core import HeadMesh, Strands
 from strandcap.geometry import MeshQuery
 from strandcap.geometry.primitives import uv_sphere
-from strandcap.stages.grounding import ground_beard
+from strandcap.stages.grounding import (
+    BeardGroundingConfig,
+    CompletionConfig,
+    EyebrowGroundingConfig,
+    GroundingConfig,
+    complete_flying,
+    complete_flying_reference,
+    eyebrow_root_ends,
+    ground,
+    ground_beard,
+    ground_eyelash,
+    hair_region_of_label,
+    snap_roots,
+)
 
 G = np.array([0.0, -1.0, 0.0])
 
@@ -38,6 +52,131 @@ def test_voting_decides_a_strand_with_no_consistent_end():
     # a floating strand 3 mm off the skin, given tip first: neither end is near the mesh
     floating = chin_strand(34, lift=3.0)[0][::-1]
     out = ground_beard(Strands.from_list([*polys, floating]), mesh, G)
-    # it is turned root-first like its neighbours (root = the end higher up)
-    assert out.strand(5)[0, 1] > out.strand(5)[-1, 1]
-    assert out.grounded[:5].all() and not out.grounded[5]
+    # turned root-first like its neighbours (root = the end higher up), then completed down
+    # to the skin along its neighbour (step III.3)
+    cfg = BeardGroundingConfig(completion=CompletionConfig(enabled=False))
+    kept = ground_beard(Strands.from_list([*polys, floating]), mesh, G, cfg)
+    assert kept.strand(5)[0, 1] > kept.strand(5)[-1, 1]
+    assert kept.grounded[:5].all() and not kept.grounded[5]
+    assert out.n_strands == 6 and out.grounded.all()
+    assert MeshQuery(mesh).closest(out.roots[5:]).distance[0] < 1e-3
+    # the grown part continues the strand: the old root is kept, the new root sits ~3 mm away
+    grown = out.strand(5)
+    assert np.min(np.linalg.norm(grown - floating[-1], axis=1)) < 1e-4
+    assert 2.5 < np.linalg.norm(grown[0] - floating[-1]) < 5.0
+
+
+def test_a_flying_strand_with_no_trusted_neighbour_is_dropped():
+    mesh = uv_sphere(100.0, 48, 96)
+    polys = [chin_strand(a)[0] for a in (30, 32)]
+    far = chin_strand(60, lift=3.0)[0]  # 3 mm off the skin, nobody trusted near it
+    out = ground_beard(Strands.from_list([*polys, far]), mesh, G)
+    assert out.n_strands == 2 and out.grounded.all()
+
+
+def _fan_on_sphere(rng, n_trusted=60, n_flying=40):
+    """Grounded strands on a sphere's lower front plus flying copies lifted off the skin."""
+    mesh = uv_sphere(100.0, 48, 96)
+    q = MeshQuery(mesh)
+    polys = []
+    for a in rng.uniform(25, 45, n_trusted):
+        polys.append(chin_strand(a, length=8.0, lift=0.0)[0])
+    trusted = Strands.from_list(polys)
+    trusted = snap_roots(trusted, mesh, q, 1.0)
+    fly = []
+    for a, lift in zip(rng.uniform(27, 43, n_flying), rng.uniform(1.5, 6.0, n_flying), strict=True):
+        p = chin_strand(a, length=6.0, lift=lift)[0]
+        fly.append(p + rng.normal(0, 0.05, 3))
+    return mesh, q, Strands.concatenate([trusted, Strands.from_list(fly)])
+
+
+def test_completion_matches_the_per_step_reference():
+    rng = np.random.default_rng(3)
+    mesh, q, s = _fan_on_sphere(rng)
+    cfg = CompletionConfig(max_grow_mm=5.0)
+    fast, dropped = complete_flying(s, mesh, q, cfg)
+    ref, dropped_ref = complete_flying_reference(s, mesh, q, cfg)
+    assert dropped == dropped_ref and 0 < dropped < 40  # lifts above ~5 mm cannot be reached
+    assert fast.n_strands == ref.n_strands
+    assert fast.allclose(ref, atol=1e-3)
+    assert fast.grounded.all()
+    np.testing.assert_allclose(q.closest(fast.roots).distance, 0.0, atol=1e-3)
+
+
+def _on_sphere(xy, lift=0.2):
+    """Points over the front of a radius-100 sphere at frontal coordinates ``xy (n, 2)``."""
+    xy = np.asarray(xy, np.float64)
+    z = np.sqrt(100.0**2 - (xy**2).sum(1)) + lift
+    return np.column_stack([xy, z])
+
+
+def _brow(x0, x1, y, sign):
+    """Body strands of one brow: inner end first, running toward the temple."""
+    out = []
+    for x in np.linspace(x0, x1, 12):
+        t = np.linspace(0, 1, 9)[:, None]
+        out.append(_on_sphere(np.column_stack([sign * (x + 5 * t[:, 0]), y + 0.5 * t[:, 0]])))
+    return out
+
+
+def test_an_eyebrow_strand_near_the_glabella_follows_the_quadrant_rule():
+    mesh = uv_sphere(100.0, 48, 96)
+    q = MeshQuery(mesh)
+    t = np.linspace(0, 1, 9)
+    body = _brow(10, 50, 30, -1) + _brow(10, 50, 30, +1)
+    cases = {
+        # name: (a, v) path from the first to the last point (a = distance from the midline)
+        "rises to the glabella from below-outside": (np.column_stack([12 - 2 * t, 27 + 5 * t]), True),
+        "gently descending outward": (np.column_stack([11 + 6 * t, 30 - 1 * t]), False),
+        "rising outward": (np.column_stack([11 + 4 * t, 29 + 3 * t]), False),
+    }
+    for sign in (-1, 1):  # both brows: the rule is mirrored
+        for reverse in (False, True):
+            polys = list(body)
+            for av, _ in cases.values():
+                p = _on_sphere(np.column_stack([sign * av[:, 0], av[:, 1]]))
+                polys.append(p[::-1] if reverse else p)
+            s = Strands.from_list(polys)
+            tail = eyebrow_root_ends(s, mesh, q, G, EyebrowGroundingConfig(midline=(0.0, 0.0, 0.0)))
+            assert not tail[: len(body)].any()  # body strands: the inner end is the root
+            for (name, (_, outer_root)), got in zip(cases.items(), tail[len(body) :], strict=True):
+                # each case is given root first; for the strand rising from below that root is
+                # its outer end, which only the quadrant rule picks
+                assert bool(got) == reverse, (name, sign, reverse)
+                if outer_root:
+                    naive = EyebrowGroundingConfig(midline=(0.0, 0.0, 0.0), quadrant_strips=())
+                    assert bool(eyebrow_root_ends(s, mesh, q, G, naive)[len(body)]) != reverse
+
+
+def test_eyelash_roots_at_the_end_nearer_the_lid():
+    mesh = uv_sphere(100.0, 48, 96)
+    skin = _on_sphere([[20.0, 5.0]], lift=0.0)[0]
+    n = skin / 100.0
+    lash = skin + 0.3 * n + np.linspace(0, 8, 17)[:, None] * (n + np.array([0, 0.3, 0]))
+    out = ground_eyelash(Strands.from_list([lash[::-1]]), mesh)
+    assert out.grounded.all()
+    assert MeshQuery(mesh).closest(out.roots).distance[0] < 1e-3
+    assert np.linalg.norm(out.tips[0] - lash[-1]) < 1e-4
+
+
+def test_ground_dispatches_by_region_and_labels():
+    assert hair_region_of_label("eyebrow_l") == "eyebrow"
+    assert hair_region_of_label("upper_lid_r") == "eyelash"
+    assert hair_region_of_label("Chin") == "beard"
+    assert hair_region_of_label("skin") is None
+    mesh = uv_sphere(100.0, 48, 96)
+    poly, _ = chin_strand(40)
+    out = ground(Strands.from_list([poly[::-1]]), mesh, G, GroundingConfig(region="mustache"))
+    assert out.region_names == ["mustache"] and out.grounded.all()
+    with pytest.raises(ValueError, match="region labels"):
+        ground(Strands.from_list([poly]), mesh, G, GroundingConfig(region="auto"))
+    labelled = HeadMesh(
+        mesh.vertices,
+        mesh.faces,
+        uvs=mesh.uvs,
+        face_uvs=mesh.face_uvs,
+        face_regions=np.zeros(mesh.n_faces, np.int16),
+        region_names=("chin",),
+    )
+    out = ground(Strands.from_list([poly[::-1]]), labelled, G)
+    assert out.region_names == ["beard"] and out.grounded.all()

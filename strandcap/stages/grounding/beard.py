@@ -1,4 +1,4 @@
-"""Beard and mustache grounding (paper section 3.3, steps III.1-III.2).
+"""Beard and mustache grounding (paper section 3.3, steps III.1-III.3).
 
 The reference direction at a mesh point is r = norm((1 - lambda) n + lambda g) with lambda 0.7:
 beard hair grows down and out of the skin, not along the normal. An endpoint is
@@ -8,20 +8,29 @@ Those strands are trusted. Every other strand is decided by the trusted strands 
 votes by the sign of the cosine between its root-to-tip direction and the candidate's; more than
 60% decides, else a geometric fallback picks the end whose leaving direction agrees best with
 its own r. Roots within tau_c are snapped onto the mesh (the skin point becomes the first
-vertex; root_face, root_bary, root_uv set, grounded); roots farther away stay ungrounded until
-completion (step III.3) exists.
+vertex; root_face, root_bary, root_uv set, grounded); roots farther away are completed by
+following a trusted neighbour backwards (step III.3) or dropped.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
+from strandcap.stages.grounding.common import (
+    CompletionConfig,
+    complete_flying,
+    leaving_directions,
+    snap_roots,
+    vote_roots,
+)
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -37,6 +46,7 @@ class BeardGroundingConfig:
         vote_fraction: share of votes that decides (paper: 0.6).
         use_gravity: False is the ablation (r = n: normal-only grounding).
         region: region stored on the strands (beard or mustache).
+        completion: step III.3 for strands whose root is still off the skin.
     """
 
     gravity_weight: float = 0.7
@@ -47,14 +57,41 @@ class BeardGroundingConfig:
     vote_fraction: float = 0.6
     use_gravity: bool = True
     region: str = "beard"
+    completion: CompletionConfig = field(default_factory=CompletionConfig)
 
 
-def _leaving_directions(s: Strands, length_mm: float):
-    """Unit directions leaving each strand from its head and from its tail: ``(S, 3)`` twice."""
-    from strandcap.stages.tracing.stitching import end_tangents
-
-    head_out, tail_out = end_tangents(s, length_mm)
-    return -head_out, -tail_out  # outward at an end = opposite of leaving it into the strand
+def beard_root_ends(s: Strands, query: MeshQuery, gravity, cfg: BeardGroundingConfig):
+    """Steps III.1-III.2: ``(tail_root (S,), trusted (S,))``; tail_root marks strands whose
+    last point is the root."""
+    g = np.asarray(gravity, np.float64)
+    g = g / np.linalg.norm(g)
+    n = s.n_strands
+    ends = np.concatenate([s.roots, s.tips]).astype(np.float64)
+    hit = query.closest(ends)
+    lam = cfg.gravity_weight if cfg.use_gravity else 0.0
+    r = (1 - lam) * hit.normals + lam * g
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    leave = np.concatenate(leaving_directions(s, cfg.direction_mm))
+    cos = np.sum(leave * r, axis=1)
+    ok = (hit.distance <= cfg.surface_mm) & (cos > np.cos(np.radians(cfg.angle_deg)))
+    ok_h, ok_t = ok[:n], ok[n:]
+    cos_h, cos_t = cos[:n], cos[n:]
+    d_h, d_t = hit.distance[:n], hit.distance[n:]
+    # step III.1: one consistent end decides; both: better aligned, then nearer
+    tail_root = ok_t & (~ok_h | (cos_t > cos_h) | ((cos_t == cos_h) & (d_t < d_h)))
+    trusted = ok_h | ok_t
+    # step III.2: trusted neighbours vote on the rest; fallback: the end leaving closer to r
+    undecided = np.flatnonzero(~trusted)
+    tail_root[undecided] = vote_roots(
+        s,
+        trusted,
+        tail_root,
+        undecided,
+        cfg.vote_radius_mm,
+        cfg.vote_fraction,
+        cos_t[undecided] > cos_h[undecided],
+    )
+    return tail_root, trusted
 
 
 def ground_beard(
@@ -64,103 +101,29 @@ def ground_beard(
     cfg: BeardGroundingConfig | None = None,
     query: MeshQuery | None = None,
 ) -> Strands:
-    """Root-first, grounded strands (see the module docstring); strands of one point are dropped."""
+    """Root-first, grounded strands (see the module docstring); strands of one point are dropped.
+
+    Args:
+        s: traced strands, any point order.
+        mesh: the tracked head mesh (mm).
+        gravity: ``(3,)`` gravity direction in the mesh frame (need not be unit).
+        cfg: parameters; ``cfg.completion`` controls step III.3.
+        query: a prebuilt MeshQuery of ``mesh`` (built if None).
+    """
     cfg = cfg or BeardGroundingConfig()
     s = s[s.counts >= 2]
     if s.n_strands == 0:
         return s
     q = query or MeshQuery(mesh)
-    g = np.asarray(gravity, np.float64)
-    g = g / np.linalg.norm(g)
-    ends = np.concatenate([s.roots, s.tips]).astype(np.float64)
-    hit = q.closest(ends)
-    lam = cfg.gravity_weight if cfg.use_gravity else 0.0
-    r = (1 - lam) * hit.normals + lam * g
-    r /= np.linalg.norm(r, axis=1, keepdims=True)
-    n = s.n_strands
-    leave = np.concatenate(_leaving_directions(s, cfg.direction_mm))
-    cos = np.sum(leave * r, axis=1)
-    ok = (hit.distance <= cfg.surface_mm) & (cos > np.cos(np.radians(cfg.angle_deg)))
-    ok_h, ok_t = ok[:n], ok[n:]
-    cos_h, cos_t = cos[:n], cos[n:]
-    d_h, d_t = hit.distance[:n], hit.distance[n:]
-    # step III.1: one consistent end decides; both: better aligned, then nearer
-    tail_root = ok_t & (~ok_h | (cos_t > cos_h) | ((cos_t == cos_h) & (d_t < d_h)))
-    trusted = ok_h | ok_t
-    # step III.2: trusted neighbours vote on the rest
-    undecided = np.flatnonzero(~trusted)
-    if undecided.size:
-        tail_root[undecided] = _vote(s, trusted, tail_root, undecided, cfg, cos_h, cos_t)
-    s = s.reverse(tail_root)
-    root_hit_idx = np.where(tail_root, np.arange(n) + n, np.arange(n))
-    face, bary = hit.faces[root_hit_idx], hit.bary[root_hit_idx]
-    dist = hit.distance[root_hit_idx]
-    snapped = dist <= cfg.surface_mm
-    # snap: a root within tau_c gets the skin point prepended (moving the first vertex instead
-    # would bend the strand's first segment by up to tau_c)
-    skin_pts = hit.points[root_hit_idx].astype(np.float64)
-    # continue the strand backwards to the skin when that is short: the strand then meets the
-    # skin at its own angle instead of dropping along the normal to the closest point
-    back = -np.where(tail_root[:, None], leave[n:], leave[:n])
-    t_hit, f_hit, b_hit = q.cast(s.roots.astype(np.float64), back)
-    along = snapped & np.isfinite(t_hit) & (t_hit <= 2.0 * cfg.surface_mm)
-    skin_pts[along] = s.roots[along] + t_hit[along, None] * back[along]
-    face = np.where(along, f_hit, face)
-    bary = np.where(along[:, None], b_hit, bary)
-    prepend = snapped & (dist > 0.05)
-    counts = s.counts + prepend
-    offsets = np.zeros(n + 1, np.int64)
-    np.cumsum(counts, out=offsets[1:])
-    pts = np.empty((offsets[-1], 3))
-    dst = np.arange(s.n_points) + np.repeat(offsets[:-1] + prepend - s.offsets[:-1], s.counts)
-    pts[dst] = s.points
-    pts[offsets[:-1][prepend]] = skin_pts[prepend]
-    on_skin = snapped & ~prepend
-    pts[offsets[:-1][on_skin]] = skin_pts[on_skin]
-    widths = colors = None
-    if s.widths is not None:
-        widths = np.empty(offsets[-1], np.float32)
-        widths[dst] = s.widths
-        widths[offsets[:-1][prepend]] = s.widths[s.offsets[:-1][prepend]]
-    if s.colors is not None:
-        colors = np.empty((offsets[-1], 3), np.float32)
-        colors[dst] = s.colors
-        colors[offsets[:-1][prepend]] = s.colors[s.offsets[:-1][prepend]]
-    uv = mesh.uv_at(face, bary) if mesh.has_uvs else np.full((n, 2), np.nan)
-    nan2, nan3 = np.full((n, 2), np.nan), np.full((n, 3), np.nan)
-    return Strands(
-        pts,
-        offsets,
-        root_uv=np.where(snapped[:, None], uv, nan2),
-        root_face=np.where(snapped, face, -1),
-        root_bary=np.where(snapped[:, None], bary, nan3),
-        region=np.full(n, region_code(cfg.region)),
-        grounded=snapped,
-        widths=widths,
-        colors=colors,
+    tail_root, _ = beard_root_ends(s, q, gravity, cfg)
+    s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code(cfg.region), np.int8))
+    s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
+    out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
+    log.info(
+        "%s grounding: %d strands, %d completed or snapped, %d dropped",
+        cfg.region,
+        out.n_strands,
+        int(out.grounded.sum()),
+        dropped,
     )
-
-
-def _vote(s, trusted, tail_root, undecided, cfg, cos_h, cos_t):
-    """Root end (True = tail) for the undecided strands by trusted neighbours' votes."""
-    mid = 0.5 * (s.roots + s.tips).astype(np.float64)
-    axis = (s.tips - s.roots).astype(np.float64)
-    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
-    t_idx = np.flatnonzero(trusted)
-    fallback = cos_t[undecided] > cos_h[undecided]  # geometric fallback: normal and gravity
-    if not t_idx.size:
-        return fallback
-    t_dir = np.where(tail_root[t_idx, None], -axis[t_idx], axis[t_idx])  # root -> tip
-    tree = cKDTree(mid[t_idx])
-    neigh = tree.query_ball_point(mid[undecided], cfg.vote_radius_mm, workers=-1)
-    out = fallback.copy()
-    for j, nb in enumerate(neigh):  # one vote tally per undecided strand
-        if not nb:
-            continue
-        votes = t_dir[nb] @ axis[undecided[j]]
-        head = np.mean(votes > 0)  # candidates agreeing with head -> tail
-        if head > cfg.vote_fraction:
-            out[j] = False
-        elif 1 - head > cfg.vote_fraction:
-            out[j] = True
     return out

@@ -1,0 +1,341 @@
+"""Pieces every grounding rule shares (paper section 3.3): leaving directions at the ends,
+trusted-neighbour voting (step III.2), snapping roots onto the mesh, and completion of flying
+strands by parallel translation along a trusted neighbour (step III.3).
+
+Every function is vectorised over strands: one batched KD-tree query, one batched closest-point
+or ray query, and numpy index arithmetic for the ragged results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from strandcap.core import HeadMesh, Strands, polyline
+from strandcap.geometry import MeshQuery
+
+
+@dataclass
+class CompletionConfig:
+    """Step III.3: completion of flying strands.
+
+    Attributes:
+        search_mm: trusted strand points within this radius of a flying root are candidates
+            (the paper gives none; chosen 3 mm, a few strand spacings in a dense beard).
+        neighbours: at most this many nearest trusted points are compared (batched query).
+        max_grow_mm: d_max, the longest path grown toward the skin (paper gives none; 8 mm,
+            about the depth of a dense beard over the skin). A strand that needs more is dropped.
+        enabled: False keeps flying strands ungrounded instead of completing or dropping them.
+    """
+
+    search_mm: float = 3.0
+    neighbours: int = 24
+    max_grow_mm: float = 8.0
+    enabled: bool = True
+
+
+def leaving_directions(s: Strands, length_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit direction in which each strand leaves its head and its tail, into the strand,
+    measured over ``length_mm``: ``(head (S, 3), tail (S, 3))``. (Root -> tip when that end is
+    the root.)"""
+    from strandcap.stages.tracing.stitching import end_tangents
+
+    head_out, tail_out = end_tangents(s, length_mm)
+    return -head_out, -tail_out
+
+
+def vote_roots(
+    s: Strands,
+    trusted: np.ndarray,
+    tail_root: np.ndarray,
+    undecided: np.ndarray,
+    radius_mm: float,
+    fraction: float,
+    fallback: np.ndarray,
+) -> np.ndarray:
+    """Step III.2: root end (True = tail) of the ``undecided (U,)`` strands.
+
+    Args:
+        s: the strands, in their traced order.
+        trusted: ``(S,)`` bool, strands whose root is already known.
+        tail_root: ``(S,)`` bool, the known root end of the trusted strands.
+        undecided: ``(U,)`` indices to decide.
+        radius_mm: trusted strands with their midpoint this close vote.
+        fraction: share of the votes that decides (paper: 0.6).
+        fallback: ``(U,)`` bool, the answer where the vote is not decisive or nobody votes.
+
+    Each trusted neighbour votes by the sign of the cosine between its root -> tip axis and the
+    candidate's head -> tail axis.
+    """
+    out = np.asarray(fallback, bool).copy()
+    t_idx = np.flatnonzero(trusted)
+    if not t_idx.size or not undecided.size:
+        return out
+    mid = 0.5 * (s.roots + s.tips).astype(np.float64)
+    axis = (s.tips - s.roots).astype(np.float64)
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    t_dir = np.where(tail_root[t_idx, None], -axis[t_idx], axis[t_idx])
+    tree = cKDTree(mid[t_idx])
+    pairs = tree.query_ball_point(mid[undecided], radius_mm, workers=-1)
+    # flatten the ragged neighbour lists to tally every candidate's votes at once
+    lens = np.fromiter((len(p) for p in pairs), np.int64, len(pairs))
+    if not lens.sum():
+        return out
+    nb = np.fromiter((j for p in pairs for j in p), np.int64, int(lens.sum()))
+    cand = np.repeat(np.arange(undecided.size), lens)
+    agree = np.einsum("nd,nd->n", t_dir[nb], axis[undecided[cand]]) > 0
+    n_head = np.bincount(cand, weights=agree, minlength=undecided.size)
+    share_head = n_head / np.maximum(lens, 1)
+    voted = lens > 0
+    out[voted & (share_head > fraction)] = False
+    out[voted & (1.0 - share_head > fraction)] = True
+    return out
+
+
+def prepend_points(s: Strands, extra: np.ndarray, extra_counts: np.ndarray) -> Strands:
+    """Put ``extra_counts[i]`` points of ``extra (E, 3)`` (in order, strand after strand) before
+    strand ``i``'s first point. Prepended points copy the old root's width and colour."""
+    extra_counts = np.asarray(extra_counts, np.int64)
+    counts = s.counts + extra_counts
+    offsets = np.zeros(s.n_strands + 1, np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    e_off = np.zeros(s.n_strands + 1, np.int64)
+    np.cumsum(extra_counts, out=e_off[1:])
+    dst = np.arange(s.n_points) + np.repeat(offsets[:-1] + extra_counts - s.offsets[:-1], s.counts)
+    e_dst = np.arange(e_off[-1]) + np.repeat(offsets[:-1] - e_off[:-1], extra_counts)
+    pts = np.empty((offsets[-1], 3), np.float32)
+    pts[dst] = s.points
+    pts[e_dst] = extra
+    kw = {}
+    src_root = np.repeat(s.offsets[:-1], extra_counts)
+    for k in ("widths", "colors"):
+        v = getattr(s, k)
+        if v is not None:
+            out = np.empty((offsets[-1], *v.shape[1:]), v.dtype)
+            out[dst] = v
+            out[e_dst] = v[src_root]
+            kw[k] = out
+    return s.replace(points=pts, offsets=offsets, **kw)
+
+
+def snap_roots(
+    s: Strands,
+    mesh: HeadMesh,
+    query: MeshQuery,
+    max_mm: float,
+    direction_mm: float = 1.0,
+    along_factor: float = 2.0,
+) -> Strands:
+    """Snap root-first strands whose root lies within ``max_mm`` of the mesh onto it.
+
+    The skin point is where the strand, continued backwards from its root along its leaving
+    direction, meets the mesh (if within ``along_factor * max_mm``), else the closest mesh
+    point: a strand then meets the skin at its own angle instead of dropping along the
+    normal. The skin point becomes the new first vertex (the old root stays, unless it is
+    within 0.05 mm of the skin, where it is replaced). Snapped strands get root_face,
+    root_bary, root_uv and ``grounded``; the others keep what they had.
+    """
+    n = s.n_strands
+    if n == 0:
+        return s
+    roots = s.roots.astype(np.float64)
+    hit = query.closest(roots)
+    snapped = hit.distance <= max_mm
+    skin = hit.points.astype(np.float64)
+    face, bary = hit.faces.copy(), hit.bary.astype(np.float64)
+    back = -leaving_directions(s, direction_mm)[0]
+    t_hit, f_hit, b_hit = query.cast(roots, back)
+    along = snapped & np.isfinite(t_hit) & (t_hit <= along_factor * max_mm)
+    skin[along] = roots[along] + t_hit[along, None] * back[along]
+    face[along] = f_hit[along]
+    bary[along] = b_hit[along]
+    gap = np.where(along, t_hit, hit.distance)
+    prepend = snapped & (gap > 0.05)
+    on_skin = snapped & ~prepend
+    pts = s.points.copy()
+    pts[s.offsets[:-1][on_skin]] = skin[on_skin]
+    out = prepend_points(s.replace(points=pts), skin[prepend], prepend.astype(np.int64))
+    return _set_roots(out, snapped, face, bary, mesh)
+
+
+def _set_roots(s: Strands, mask: np.ndarray, face: np.ndarray, bary: np.ndarray, mesh: HeadMesh) -> Strands:
+    root_face = s.root_face.copy()
+    root_bary = s.root_bary.copy()
+    root_uv = s.root_uv.copy()
+    grounded = s.grounded.copy()
+    root_face[mask] = face[mask]
+    root_bary[mask] = bary[mask]
+    if mesh.has_uvs and mask.any():
+        root_uv[mask] = mesh.uv_at(face[mask], bary[mask])
+    grounded[mask] = True
+    return s.replace(root_face=root_face, root_bary=root_bary, root_uv=root_uv, grounded=grounded)
+
+
+def complete_flying(
+    s: Strands,
+    mesh: HeadMesh,
+    query: MeshQuery,
+    cfg: CompletionConfig | None = None,
+    direction_mm: float = 1.0,
+) -> tuple[Strands, int]:
+    """Step III.3 on root-first strands: ``(strands, number dropped)``.
+
+    For every ungrounded strand, among the grounded (trusted) strands' points within
+    ``search_mm`` of its root, take the one whose root -> tip tangent is best aligned with the
+    strand's leaving direction (cosine > 0, i.e. within 90 deg). From there follow that
+    trusted strand's step vectors in reverse, translated to the flying root, for at most
+    ``max_grow_mm`` of arc, then continue along the trusted root's direction with what is left
+    of the budget; the first crossing of the mesh becomes the new root. Strands with no valid
+    neighbour, or that do not reach the skin within d_max, are dropped. Grounded strands come
+    first in the result, then the completed ones.
+    """
+    cfg = cfg or CompletionConfig()
+    flying = ~s.grounded
+    if not cfg.enabled or not flying.any():
+        return s, 0
+    trusted = s[~flying]
+    fly = s[flying]
+    if trusted.n_strands == 0:
+        return trusted, fly.n_strands
+    tp = trusted.points.astype(np.float64)
+    tt = trusted.tangents().astype(np.float64)
+    t_strand = polyline.strand_index(trusted.offsets)
+    t_start = trusted.offsets[:-1][t_strand]
+    t_arc = polyline.cumulative_arc_length(trusted.points, trusted.offsets)
+    p0 = fly.roots.astype(np.float64)
+    d0 = leaving_directions(fly, direction_mm)[0]
+    k = min(cfg.neighbours, len(tp))
+    dist, idx = cKDTree(tp).query(p0, k=k, distance_upper_bound=cfg.search_mm, workers=-1)
+    dist, idx = dist.reshape(len(p0), k), idx.reshape(len(p0), k)
+    valid = np.isfinite(dist)
+    idx_c = np.where(valid, idx, 0)
+    cos = np.einsum("nkd,nd->nk", tt[idx_c], d0)
+    cos[~valid] = -np.inf
+    best = np.argmax(cos, axis=1)
+    has = cos[np.arange(len(p0)), best] > 0.0
+    kp = idx_c[np.arange(len(p0)), best]  # the followed point on the trusted strand
+    # reverse steps available within d_max: points m = kp-1 ... m_min of the trusted strand
+    start = t_start[kp]
+    lo = np.searchsorted(
+        t_arc + t_strand * 1e9, (t_arc[kp] - cfg.max_grow_mm) + t_strand[kp] * 1e9, side="left"
+    )
+    m_min = np.maximum(lo, start)
+    n_path = np.where(has, kp - m_min, 0)
+    cand = np.repeat(np.arange(len(p0)), n_path)
+    within = np.arange(n_path.sum()) - np.repeat(np.cumsum(n_path) - n_path, n_path)
+    m = kp[cand] - 1 - within
+    path = p0[cand] + tp[m] - tp[kp[cand]]
+    # segments: p0 -> path[0] -> ... -> path[-1] -> extrapolation along the trusted root direction
+    seg_from = np.where((within == 0)[:, None], p0[cand], np.roll(path, 1, axis=0))
+    used = np.where(has, t_arc[kp] - t_arc[m_min], 0.0)
+    last = np.where((n_path > 0)[:, None], p0 + tp[m_min] - tp[kp], p0)
+    ext_dir = -tt[np.where(has, m_min, 0)]
+    ext_len = np.where(has, np.maximum(cfg.max_grow_mm - used, 0.0), 0.0)
+    seg_o = np.concatenate([seg_from, last])
+    seg_d = np.concatenate([path - seg_from, ext_dir * ext_len[:, None]])
+    seg_cand = np.concatenate([cand, np.arange(len(p0))])
+    seg_rank = np.concatenate([within, n_path])  # order along the grown path
+    seg_len = np.linalg.norm(seg_d, axis=1)
+    live = seg_len > 1e-9
+    t_hit = np.full(len(seg_o), np.inf)
+    f_hit = np.full(len(seg_o), -1, np.int64)
+    b_hit = np.zeros((len(seg_o), 3))
+    if live.any():
+        unit = seg_d[live] / seg_len[live, None]
+        t_hit[live], f_hit[live], b_hit[live] = query.cast(seg_o[live], unit)
+    hits = np.flatnonzero(live & (t_hit <= seg_len))
+    first = np.full(len(p0), np.iinfo(np.int64).max)
+    np.minimum.at(first, seg_cand[hits], seg_rank[hits])
+    done = has & (first < np.iinfo(np.int64).max)
+    # the winning segment of each completed strand
+    order = np.lexsort((seg_rank, seg_cand))
+    seg_start = np.searchsorted(seg_cand[order], np.arange(len(p0)))
+    win = order[seg_start[done] + first[done]]
+    root = seg_o[win] + (t_hit[win] / np.maximum(seg_len[win], 1e-12))[:, None] * seg_d[win]
+    # new points per completed strand: root, then path[first-1], ..., path[0]
+    n_new = np.zeros(len(p0), np.int64)
+    n_new[done] = first[done] + 1
+    c_idx = np.flatnonzero(done)
+    fly = fly[c_idx]
+    n_new = n_new[c_idx]
+    path_start = np.cumsum(n_path) - n_path
+    rel = np.arange(n_new.sum()) - np.repeat(np.cumsum(n_new) - n_new, n_new)  # 0 = new root
+    src = np.repeat(path_start[c_idx] + first[c_idx], n_new) - rel  # path index, rel >= 1
+    padded = np.concatenate([path, np.zeros((1, 3))])  # src of rel == 0 may point past the end
+    extra = np.where((rel == 0)[:, None], np.repeat(root, n_new, axis=0), padded[np.clip(src, 0, len(path))])
+    out = prepend_points(fly, extra, n_new)
+    face = f_hit[win]
+    bary = b_hit[win]
+    out = _set_roots(out, np.ones(out.n_strands, bool), face, bary, mesh)
+    return Strands.concatenate([trusted, out]), int(flying.sum() - done.sum())
+
+
+def complete_flying_reference(
+    s: Strands,
+    mesh: HeadMesh,
+    query: MeshQuery,
+    cfg: CompletionConfig | None = None,
+    direction_mm: float = 1.0,
+) -> tuple[Strands, int]:
+    """Plain per-strand, per-step version of :func:`complete_flying` (for tests)."""
+    cfg = cfg or CompletionConfig()
+    flying = ~s.grounded
+    if not cfg.enabled or not flying.any():
+        return s, 0
+    trusted = s[~flying]
+    fly = s[flying]
+    if trusted.n_strands == 0:
+        return trusted, fly.n_strands
+    tp = trusted.points.astype(np.float64)
+    tt = trusted.tangents().astype(np.float64)
+    d0_all = leaving_directions(fly, direction_mm)[0]
+    done = []
+    for i in range(fly.n_strands):
+        p0, d0 = fly.roots[i].astype(np.float64), d0_all[i]
+        dist = np.linalg.norm(tp - p0, axis=1)
+        near = np.argsort(dist, kind="stable")[: cfg.neighbours]
+        near = near[dist[near] <= cfg.search_mm]
+        if not near.size:
+            continue
+        cos = tt[near] @ d0
+        if cos.max() <= 0:
+            continue
+        kp = int(near[np.argmax(cos)])
+        j = int(np.searchsorted(trusted.offsets, kp, side="right") - 1)
+        start = int(trusted.offsets[j])
+        grown, p, budget, m, hit = [], p0, cfg.max_grow_mm, kp, None
+        while m > start:  # reverse steps of the trusted strand, translated to p0
+            step = tp[m - 1] - tp[m]
+            length = float(np.linalg.norm(step))
+            if length > budget + 1e-9:
+                break
+            budget -= length
+            t, f, b = query.cast(p[None], (step / max(length, 1e-12))[None])
+            if t[0] <= length:
+                hit = (p + t[0] * step / max(length, 1e-12), f[0], b[0])
+                break
+            p = p + step
+            grown.append(p)
+            m -= 1
+        if hit is None and budget > 1e-9:  # on along the trusted strand's direction
+            d = -tt[m]
+            t, f, b = query.cast(p[None], d[None])
+            if t[0] <= budget:
+                hit = (p + t[0] * d, f[0], b[0])
+        if hit is None:
+            continue
+        pts = np.concatenate([[hit[0]], grown[::-1], fly.strand(i)])
+        done.append((i, pts, hit[1], hit[2]))
+    if not done:
+        return trusted, fly.n_strands
+    idx = np.array([d[0] for d in done])
+    out = fly[idx]
+    n_new = np.array([len(d[1]) for d in done]) - out.counts
+    extra = np.concatenate([d[1][:n] for d, n in zip(done, n_new, strict=True)])
+    out = prepend_points(out, extra, n_new)
+    face = np.array([d[2] for d in done], np.int64)
+    bary = np.array([d[3] for d in done], np.float64)
+    out = _set_roots(out, np.ones(out.n_strands, bool), face, bary, mesh)
+    return Strands.concatenate([trusted, out]), fly.n_strands - len(done)

@@ -1,0 +1,85 @@
+"""Eyelash grounding (paper section 3.3, "Eyelashes").
+
+Eyelashes leave the lid margin close to its normal and stay near it, so proximity decides: a
+strand whose nearer end lies within ``surface_mm`` of the mesh is rooted at that end and
+snapped. The rest (flying strands) are decided by the trusted neighbours' vote of step III.2
+(fallback: the nearer end) and completed by step III.3.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from strandcap.core import HeadMesh, Strands
+from strandcap.core.conventions import region_code
+from strandcap.geometry import MeshQuery
+from strandcap.stages.grounding.common import CompletionConfig, complete_flying, snap_roots, vote_roots
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class EyelashGroundingConfig:
+    """Proximity grounding for eyelashes.
+
+    Attributes:
+        surface_mm: an end this close to the mesh is a root (the paper gives none; 0.8 mm:
+            traced lashes start within a few tracing steps of the lid margin).
+        direction_mm: leaving directions are measured over this much of the strand.
+        vote_radius_mm: trusted lashes within this radius vote for the flying ones (2 mm,
+            a few lash spacings along the lid).
+        vote_fraction: share of votes that decides (paper: 0.6, as for beards).
+        completion: step III.3 (d_max 3 mm: a lash root is never far from the lid).
+    """
+
+    surface_mm: float = 0.8
+    direction_mm: float = 0.5
+    vote_radius_mm: float = 2.0
+    vote_fraction: float = 0.6
+    completion: CompletionConfig = field(
+        default_factory=lambda: CompletionConfig(search_mm=1.5, max_grow_mm=3.0)
+    )
+
+
+def eyelash_root_ends(s: Strands, query: MeshQuery, cfg: EyelashGroundingConfig):
+    """``(tail_root (S,), trusted (S,))`` by proximity, then the vote for the flying strands."""
+    n = s.n_strands
+    hit = query.closest(np.concatenate([s.roots, s.tips]))
+    d_h, d_t = hit.distance[:n], hit.distance[n:]
+    tail_root = d_t < d_h
+    trusted = np.minimum(d_h, d_t) <= cfg.surface_mm
+    undecided = np.flatnonzero(~trusted)
+    tail_root[undecided] = vote_roots(
+        s, trusted, tail_root, undecided, cfg.vote_radius_mm, cfg.vote_fraction, tail_root[undecided]
+    )
+    return tail_root, trusted
+
+
+def ground_eyelash(
+    s: Strands,
+    mesh: HeadMesh,
+    cfg: EyelashGroundingConfig | None = None,
+    query: MeshQuery | None = None,
+) -> Strands:
+    """Root-first, grounded eyelash strands; strands of one point are dropped.
+
+    Args:
+        s: traced strands, any point order.
+        mesh: the tracked head mesh (mm).
+        cfg: parameters.
+        query: a prebuilt MeshQuery of ``mesh`` (built if None).
+    """
+    cfg = cfg or EyelashGroundingConfig()
+    s = s[s.counts >= 2]
+    if s.n_strands == 0:
+        return s
+    q = query or MeshQuery(mesh)
+    tail_root, _ = eyelash_root_ends(s, q, cfg)
+    s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code("eyelash"), np.int8))
+    s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
+    out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
+    log.info("eyelash grounding: %d strands, %d dropped", out.n_strands, dropped)
+    return out

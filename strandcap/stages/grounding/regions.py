@@ -1,0 +1,121 @@
+"""One entry point for stage III: each strand goes to its region's rule (paper section 3.3).
+
+The region is either given (``GroundingConfig.region``) or read per strand from the mesh's face
+labels at the closest point of the strand's nearer end (``region="auto"``). Beards, mustaches
+and stubble use the gravity-blended rule, eyelashes proximity, eyebrows the frontal projection.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from strandcap.core import HeadMesh, Strands
+from strandcap.geometry import MeshQuery
+from strandcap.stages.grounding.beard import BeardGroundingConfig, ground_beard
+from strandcap.stages.grounding.eyebrow import EyebrowGroundingConfig, ground_eyebrow
+from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_eyelash
+
+log = logging.getLogger(__name__)
+
+GROUNDING_REGIONS = ("eyelash", "eyebrow", "mustache", "stubble", "beard")
+#: Mesh label names (lower case, before any ``_l``/``_r``/``.L`` suffix) that mean a hair region.
+LABEL_ALIASES = {
+    "eyelash": "eyelash",
+    "lash": "eyelash",
+    "lid": "eyelash",
+    "upper_lid": "eyelash",
+    "lower_lid": "eyelash",
+    "eyebrow": "eyebrow",
+    "brow": "eyebrow",
+    "mustache": "mustache",
+    "moustache": "mustache",
+    "stubble": "stubble",
+    "beard": "beard",
+    "chin": "beard",
+    "jaw": "beard",
+    "cheek": "beard",
+    "cheeks": "beard",
+    "neck": "beard",
+}
+
+
+@dataclass
+class GroundingConfig:
+    """Stage III.
+
+    Attributes:
+        region: eyelash, eyebrow, mustache, stubble, beard, or "auto" (per strand from the
+            mesh's face labels; unlabelled places use the beard rule, the most general prior).
+        beard: rule for beard, mustache and stubble (its ``region`` field is set per call).
+        eyelash: rule for eyelashes.
+        eyebrow: rule for eyebrows.
+    """
+
+    region: str = "auto"
+    beard: BeardGroundingConfig = field(default_factory=BeardGroundingConfig)
+    eyelash: EyelashGroundingConfig = field(default_factory=EyelashGroundingConfig)
+    eyebrow: EyebrowGroundingConfig = field(default_factory=EyebrowGroundingConfig)
+
+
+def hair_region_of_label(name: str) -> str | None:
+    """The hair region a mesh label stands for (``"eyebrow_l"`` -> ``"eyebrow"``), or None."""
+    key = name.lower().strip()
+    for suffix in ("_l", "_r", ".l", ".r", "_left", "_right", "-l", "-r"):
+        if key.endswith(suffix):
+            key = key[: -len(suffix)]
+            break
+    return LABEL_ALIASES.get(key)
+
+
+def strand_regions(s: Strands, mesh: HeadMesh, query: MeshQuery) -> np.ndarray:
+    """Hair region name per strand ``(S,)`` (object array) from the mesh labels, or "beard"."""
+    if mesh.face_regions is None or not mesh.region_names:
+        raise ValueError("region 'auto' needs a head mesh with region labels; give the region instead")
+    n = s.n_strands
+    hit = query.closest(np.concatenate([s.roots, s.tips]))
+    near = np.where(hit.distance[:n] <= hit.distance[n:], hit.faces[:n], hit.faces[n:])
+    labels = mesh.face_regions[near]
+    names = np.array([hair_region_of_label(x) or "beard" for x in mesh.region_names] + ["beard"], object)
+    return names[np.where(labels >= 0, labels, len(mesh.region_names))]
+
+
+def ground(
+    s: Strands,
+    mesh: HeadMesh,
+    gravity=(0.0, -1.0, 0.0),
+    cfg: GroundingConfig | None = None,
+    query: MeshQuery | None = None,
+) -> Strands:
+    """Ground traced strands region by region; returns root-first strands with UV roots.
+
+    Args:
+        s: traced strands (stage II output), any point order.
+        mesh: tracked head mesh, mm.
+        gravity: ``(3,)`` gravity direction in the mesh frame (the capture's).
+        cfg: stage III configuration.
+        query: prebuilt MeshQuery of ``mesh``.
+    """
+    cfg = cfg or GroundingConfig()
+    q = query or MeshQuery(mesh)
+    if cfg.region == "auto":
+        regions = strand_regions(s, mesh, q)
+    elif cfg.region in GROUNDING_REGIONS:
+        regions = np.full(s.n_strands, cfg.region, object)
+    else:
+        raise ValueError(f"unknown region {cfg.region!r}; use auto or one of {', '.join(GROUNDING_REGIONS)}")
+    parts = []
+    for name in GROUNDING_REGIONS:
+        pick = regions == name
+        if not pick.any():
+            continue
+        part = s[pick]
+        if name == "eyelash":
+            parts.append(ground_eyelash(part, mesh, cfg.eyelash, q))
+        elif name == "eyebrow":
+            parts.append(ground_eyebrow(part, mesh, gravity, cfg.eyebrow, q))
+        else:
+            parts.append(ground_beard(part, mesh, gravity, replace(cfg.beard, region=name), q))
+    return Strands.concatenate(parts) if parts else Strands.empty()
