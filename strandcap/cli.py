@@ -220,6 +220,126 @@ def synth(
     _guard(run)
 
 
+def _parse_vector(text: str, what: str):
+    try:
+        v = [float(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(map(lambda x: x == x and abs(x) != float("inf"), v)) or not any(v):
+        raise StrandcapError(f"{what} must be three numbers like 0,-1,0, got {text!r}")
+    return tuple(v)
+
+
+@app.command(name="trace")
+def trace_cmd(
+    gaussians: Annotated[Path, typer.Argument(help="Stage I Gaussians: 3DGS .ply or .npz.")],
+    mesh: Annotated[Path, typer.Option(help="Head mesh file (.obj/.ply/.usd), or a capture folder.")],
+    out: Annotated[Path, typer.Option("--out", help="Strands to write (.usdc .usda .hair .npz ...).")],
+    region: Annotated[
+        str, typer.Option(help="eyelash, eyebrow, mustache, stubble, beard, or auto (mesh labels).")
+    ] = "beard",
+    unit: Annotated[
+        str, typer.Option(help="Unit of the Gaussians and mesh files (mm per unit or m/cm/mm).")
+    ] = "mm",
+    gravity: Annotated[
+        str | None,
+        typer.Option(help="Gravity in the mesh frame, e.g. 0,-1,0 (default: the capture's, else -Y)."),
+    ] = None,
+    ground: Annotated[
+        bool, typer.Option(help="Run stage III (grounding); off leaves raw traced strands.")
+    ] = True,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
+    import dataclasses
+    import json
+
+    def run():
+        import numpy as np
+
+        from strandcap.core.conventions import parse_unit_mm
+        from strandcap.geometry import MeshQuery
+        from strandcap.io import registry
+        from strandcap.io.atomic import write_text_atomic
+        from strandcap.logging_utils import progress
+        from strandcap.stages.grounding import GROUNDING_REGIONS, GroundingConfig
+        from strandcap.stages.grounding import ground as ground_strands
+        from strandcap.stages.tracing import TracingConfig, trace_gaussians
+
+        if region != "auto" and region not in GROUNDING_REGIONS:
+            raise StrandcapError(
+                f"unknown region {region!r}; use auto or one of {', '.join(GROUNDING_REGIONS)}"
+            )
+        if out.exists() and not overwrite:
+            raise StrandcapError(f"{out}: already exists (pass --overwrite to replace it)")
+        wfmt = registry.format_for(out, "strands", "write")
+        if not out.parent.is_dir():
+            raise StrandcapError(f"{out.parent}: output folder does not exist")
+        unit_mm = parse_unit_mm(unit)
+        g_vec = _parse_vector(gravity, "--gravity") if gravity else None
+        if mesh.is_dir():
+            from strandcap.io import CaptureOptions, load_capture
+
+            cap = load_capture(mesh, CaptureOptions(unit_mm=unit))
+            head = cap.mesh
+            g_vec = g_vec or tuple(cap.gravity)
+        else:
+            head = registry.read_mesh(mesh, unit_mm=unit_mm)
+        g_vec = g_vec or (0.0, -1.0, 0.0)
+        rfmt = registry.format_for(gaussians, "gaussians", "read")
+        g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm))
+        if len(g) == 0:
+            raise StrandcapError(f"{gaussians}: holds no Gaussians")
+        tcfg = TracingConfig(region=region if region != "auto" else "beard")
+        gcfg = GroundingConfig(region=region)
+        steps = ["filter", "split", "mean-shift", "trace", "stitch"] + (["ground"] if ground else [])
+        timings = {}
+        t0 = time.perf_counter()
+        with progress(total=len(steps), desc="stage II+III", unit="step", delay=0.0) as bar:
+
+            def on_step(name, seconds, summary):
+                timings[name] = round(seconds, 3)
+                bar.set_postfix_str(f"{name}: {summary}")
+                bar.update(1)
+
+            query = MeshQuery(head)
+            s = trace_gaussians(g, head, tcfg, query, on_step)
+            if ground:
+                t = time.perf_counter()
+                s = ground_strands(s, head, g_vec, gcfg, query)
+                on_step("ground", time.perf_counter() - t, f"{int(s.grounded.sum())} of {s.n_strands} rooted")
+        if s.n_strands == 0:
+            raise StrandcapError(
+                f"{gaussians}: no strands could be traced (are the Gaussians hair needles in mm?)"
+            )
+        opts = {"mesh": head} if "mesh" in inspect.signature(wfmt.writer).parameters else {}
+        wfmt.writer(s, out, **opts)
+        record = {
+            "input": str(gaussians),
+            "mesh": str(mesh),
+            "gravity": list(g_vec),
+            "unit_mm": unit_mm,
+            "tracing": dataclasses.asdict(tcfg),
+            "trace_preset": dataclasses.asdict(tcfg.trace_config()),
+            "grounding": dataclasses.asdict(gcfg) if ground else None,
+            "gaussians": len(g),
+            "strands": s.n_strands,
+            "grounded": int(np.sum(s.grounded)),
+            "timings_s": timings,
+            "total_s": round(time.perf_counter() - t0, 3),
+        }
+        write_text_atomic(out.with_name(out.name + ".json"), json.dumps(record, indent=1))
+        log.info(
+            "wrote %s: %s in %.1f s (%s)",
+            out,
+            s,
+            record["total_s"],
+            ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()),
+        )
+
+    _guard(run)
+
+
 @app.command(name="eval")
 def eval_cmd(
     pred: Annotated[Path, typer.Argument(help="Predicted strands (any strand format).")],

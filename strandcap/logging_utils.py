@@ -36,4 +36,5 @@ def progress(iterable=None, total=None, desc: str = "", **kw):
     """A tqdm progress bar on stderr that hides itself for short loops (< 2 s)."""
     from tqdm.auto import tqdm
 
-    return tqdm(iterable, total=total, desc=desc, mininterval=0.5, delay=2.0, leave=False, **kw)
+    opts = {"mininterval": 0.5, "delay": 2.0, "leave": False, **kw}
+    return tqdm(iterable, total=total, desc=desc, **opts)

@@ -16,7 +16,9 @@ def run(*args):
     )
 
 
-@pytest.mark.parametrize("cmd", ["convert", "info", "formats", "validate", "version"])
+@pytest.mark.parametrize(
+    "cmd", ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace"]
+)
 def test_every_subcommand_has_help(cmd):
     r = run(cmd, "--help")
     assert r.returncode == 0 and "Usage" in r.stdout
@@ -65,3 +67,50 @@ def test_validate_reports_ok_and_problems(tmp_path):
     assert "2 problems found" in r.stderr
     r = run("info", tmp_path / "cap")
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def eyebrow_gaussians(tmp_path_factory):
+    """A small synthetic eyebrow as stage-I-like Gaussians, with its head mesh and ground truth."""
+    from strandcap.io import write_gaussians
+    from strandcap.synth.gaussians import gaussians_from_strands
+    from strandcap.synth.grooms import make_groom
+    from strandcap.synth.head import load_head
+
+    d = tmp_path_factory.mktemp("trace")
+    head = load_head()
+    gt = make_groom("eyebrow", head, seed=1, count=150)
+    write_gaussians(gaussians_from_strands(gt, head, seed=1), d / "gaussians.ply")
+    write_mesh(head, d / "head.obj")
+    write_strands(gt, d / "gt.npz")
+    return d
+
+
+def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussians):
+    import json
+
+    d = eyebrow_gaussians
+    out = d / "strands.usdc"
+    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    assert r.returncode == 0, r.stderr
+    s = read_strands(out)
+    assert s.n_strands > 50 and s.grounded.mean() > 0.9
+    assert set(s.region_names) == {"eyebrow"}
+    rec = json.loads((d / "strands.usdc.json").read_text())
+    assert set(rec["timings_s"]) == {"filter", "split", "mean-shift", "trace", "stitch", "ground"}
+    assert rec["trace_preset"]["radius_mm"] == 0.2  # the eyebrow preset
+    r = run("eval", out, d / "gt.npz", "--region", "eyebrow")
+    assert r.returncode == 0, r.stderr
+    # the same run again refuses to overwrite; bad inputs are one sentence, no output
+    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", out)
+    assert r.returncode == 1 and "already exists" in r.stderr
+    for args, words in [
+        (("--region", "scalp"), "unknown region"),
+        (("--gravity", "0,0"), "--gravity"),
+    ]:
+        r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", d / "x.usdc", *args)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+    (d / "broken.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\n")
+    r = run("trace", d / "broken.ply", "--mesh", d / "head.obj", "--out", d / "x.usdc")
+    assert r.returncode == 1 and "broken.ply" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (d / "x.usdc").exists() and not (d / "x.usdc.json").exists()

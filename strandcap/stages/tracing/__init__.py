@@ -12,6 +12,7 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
+from strandcap.stages.tracing.pipeline import TracingConfig, trace_gaussians
 from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
 
 __all__ = [
@@ -29,4 +30,6 @@ __all__ = [
     "split_needles",
     "stitch",
     "trace",
+    "trace_gaussians",
+    "TracingConfig",
 ]
