@@ -56,7 +56,7 @@ def report(name: str, rows: list[dict], extra: dict | None = None) -> None:
     for r in rows:
         ok = "" if r.get("ok") is None else ("yes" if r["ok"] else "NO")
         table.add_row(r["benchmark"], r["value"], r.get("goal", ""), ok)
-    Console().print(table)
+    Console(width=180).print(table)
     RESULTS.mkdir(exist_ok=True)
     out = {"machine": machine(), "rows": rows, **(extra or {})}
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=1))

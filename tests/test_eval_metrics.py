@@ -5,6 +5,7 @@ import pytest
 
 from strandcap.core import Strands
 from strandcap.eval import evaluate, format_table
+from strandcap.eval.metrics import evaluate_reference
 
 
 def wavy_strands(n=60, length=6.0, seed=0):
@@ -58,6 +59,17 @@ def test_copy_cut_into_four_pieces_keeps_f1_and_has_sc_near_quarter():
     assert 0.2 < s.sc < 0.32
     assert s.root_accuracy == pytest.approx(1.0)
     assert ev.strand_count_ratio == 4
+
+
+def test_root_accuracy_reads_the_running_direction_of_a_short_tip_piece():
+    # a prediction that only covers the last 0.3 mm of each GT strand still runs root -> tip
+    gt = Strands.from_list(
+        [np.column_stack([np.linspace(0, 10, 41), np.full(41, y), np.zeros(41)]) for y in (0, 5)]
+    )
+    tip = Strands.from_list([gt.strand(i)[-2:] for i in range(2)])
+    for pred, want in ((tip, 1.0), (tip.reverse(), 0.0)):
+        for ev in (evaluate(pred, gt, region="eyebrow"), evaluate_reference(pred, gt, region="eyebrow")):
+            assert [s.root_accuracy for s in ev.scores] == [want] * 3
 
 
 def test_reversed_strands_have_root_accuracy_zero():

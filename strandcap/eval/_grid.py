@@ -107,8 +107,9 @@ def match_strands(src, grid, thresholds, out, strand_order):
     mode 0 (GT -> pred): ``best_strand[t, s]``/``best_count[t, s]``: the destination strand that
     matches the most points of source strand s at threshold t.
     mode 1 (pred -> GT): for each GT strand g whose ``best_pred[t, g]`` is this source strand,
-    ``forward[t, g]``: the source strand's first matched point lies at a smaller arc parameter
-    of g than its last (its closest matches); ``judged[t, g]`` marks it computed.
+    ``forward[t, g]``: most of the source points whose closest match lies on g run the same way
+    as g there (sign of the dot product of the directed tangents); ``judged[t, g]`` marks it
+    decided (no tie).
     ``matched[t, i]`` flags source points matched at threshold t in both modes.
     """
     src_offsets = src[2]
@@ -238,7 +239,7 @@ def _strand(s, src, grid, thresholds, out, scratch):
                                 elif d2 < best_d[th]:
                                     best_d[th] = d2
                                     best_s[th] = g
-                                    best_arc[th] = packed[j, 1] + t
+                                    best_arc[th] = dot  # signed: do the two run the same way?
         # fold this point into the strand's map
         for th in range(nt):
             m = n_pt[th] if mode == 0 else (1 if best_s[th] >= 0 else 0)
@@ -255,13 +256,11 @@ def _strand(s, src, grid, thresholds, out, scratch):
                     for t2 in range(nt):
                         cnt[t2, k] = 0
                         f_pos[t2, k] = -1
+                        f_arc[t2, k] = 0.0
                 cnt[th, k] += 1
-                if mode == 1:
-                    if f_pos[th, k] < 0:
-                        f_pos[th, k] = i
-                        f_arc[th, k] = best_arc[th]
-                    l_pos[th, k] = i
-                    l_arc[th, k] = best_arc[th]
+                if mode == 1 and best_arc[th] != 0.0:
+                    # one vote per matched point: same or opposite running direction
+                    f_arc[th, k] += 1.0 if best_arc[th] > 0.0 else -1.0
     for k in range(n_keys):
         slot[keys[k]] = -1  # leave the dense map empty for the block's next strand
     for th in range(nt):
@@ -276,9 +275,6 @@ def _strand(s, src, grid, thresholds, out, scratch):
         else:
             for k in range(n_keys):
                 g = keys[k]
-                if cnt[th, k] > 0 and best_pred[th, g] == s:
+                if cnt[th, k] > 0 and best_pred[th, g] == s and f_arc[th, k] != 0.0:
                     judged[th, g] = True
-                    if f_pos[th, k] == l_pos[th, k]:
-                        forward[th, g] = f_arc[th, k] <= 0.5 * (dst_counts[g] - 1)
-                    else:
-                        forward[th, g] = f_arc[th, k] <= l_arc[th, k]
+                    forward[th, g] = f_arc[th, k] > 0.0

@@ -10,8 +10,8 @@ not bias distances) with an undirected tangent angle below ``a`` degrees.
 - strand consistency (SC): per GT strand, the largest fraction of its points matched by one
   single predicted strand, averaged over GT strands;
 - root accuracy: over GT strands with a best-matching predicted strand, the fraction where that
-  strand runs the same way as the GT strand (its first matched point lies nearer the GT root
-  than its last), i.e. its root is at the GT root end;
+  strand runs the same way as the GT strand (most of its points matched onto the GT strand have
+  directed tangents agreeing with it), i.e. its root is at the GT root end;
 - strand count ratio: predicted / GT strand count;
 - length distance: 1D Wasserstein distance (mm) between the strand length distributions, and
   the L1 distance between their normalised histograms.
@@ -277,10 +277,14 @@ def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None,
                     continue
                 k = sel[np.argmin(p_dist[sel])]
                 if gs.seg_strand[p_segs[k]] == g:
-                    runs.append(gs.seg_index[p_segs[k]] + p_t[k])
-            if runs:
+                    sk = p_segs[k]
+                    tan = (1 - p_t[k]) * gs.seg_ta[sk] + p_t[k] * gs.seg_tb[sk]
+                    dot = float(ps.tangents[i] @ tan)
+                    if dot != 0.0:
+                        runs.append(1 if dot > 0 else -1)
+            if runs and sum(runs) != 0:
                 judged[g] = True
-                fwd[g] = runs[0] <= 0.5 * (gs.counts[g] - 1) if len(runs) == 1 else runs[0] <= runs[-1]
+                fwd[g] = sum(runs) > 0
         ok = (best_pred >= 0) & judged
         root = float(fwd[ok].mean()) if ok.any() else float("nan")
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root))

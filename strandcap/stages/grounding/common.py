@@ -27,12 +27,20 @@ class CompletionConfig:
         neighbours: at most this many nearest trusted points are compared (batched query).
         max_grow_mm: d_max, the longest path grown toward the skin (paper gives none; 8 mm,
             about the depth of a dense beard over the skin). A strand that needs more is dropped.
+        reconnect_mm: before growing, a flying strand whose root continues a grounded
+            strand's tip (gap up to this, bends within reconnect_deg) is joined onto it: the
+            "reconnect to a root-connected set" the paper uses in stage IV, applied here too
+            (beyond the paper; 0 turns it off). Tracing breaks strands at crossings and gaps
+            wider than TipLink bridges, and the outer piece is then a flying strand.
+        reconnect_deg: largest bend across a reconnection.
         enabled: False keeps flying strands ungrounded instead of completing or dropping them.
     """
 
     search_mm: float = 3.0
     neighbours: int = 24
     max_grow_mm: float = 8.0
+    reconnect_mm: float = 3.0
+    reconnect_deg: float = 30.0
     enabled: bool = True
 
 
@@ -173,6 +181,94 @@ def _set_roots(s: Strands, mask: np.ndarray, face: np.ndarray, bary: np.ndarray,
     return s.replace(root_face=root_face, root_bary=root_bary, root_uv=root_uv, grounded=grounded)
 
 
+def reconnect_flying(
+    s: Strands, cfg: CompletionConfig, direction_mm: float = 1.0, rounds: int = 4
+) -> Strands:
+    """Join flying (ungrounded) strands onto grounded strands whose tip they continue.
+
+    Candidate pairs (grounded tip, flying root) lie within ``reconnect_mm``; the tip's outward
+    direction, the flying strand's leaving direction and the gap between them must agree within
+    ``reconnect_deg``. Pairs are accepted when each is the other's best (gap plus bend), in
+    ``rounds`` vectorised rounds (a joined strand's new tip can take another piece next round).
+    """
+    from strandcap.stages.tracing.stitching import end_tangents
+
+    if cfg.reconnect_mm <= 0:
+        return s
+    cos_max = np.cos(np.radians(cfg.reconnect_deg))
+    for _ in range(rounds):
+        gi, fi = np.flatnonzero(s.grounded), np.flatnonzero(~s.grounded)
+        if not gi.size or not fi.size:
+            return s
+        _, tail_out = end_tangents(s, direction_mm)
+        into = leaving_directions(s, direction_mm)[0]
+        tips, roots = s.tips[gi].astype(np.float64), s.roots[fi].astype(np.float64)
+        pairs = cKDTree(roots).query_ball_point(tips, cfg.reconnect_mm, workers=-1)
+        lens = np.fromiter((len(p) for p in pairs), np.int64, len(pairs))
+        if not lens.sum():
+            return s
+        a = np.repeat(np.arange(gi.size), lens)  # index into gi
+        b = np.fromiter((j for p in pairs for j in p), np.int64, int(lens.sum()))  # into fi
+        gap = roots[b] - tips[a]
+        dist = np.linalg.norm(gap, axis=1)
+        unit = gap / np.maximum(dist, 1e-12)[:, None]
+        t_out, f_in = tail_out[gi[a]], into[fi[b]]
+        bend = np.sum(t_out * f_in, 1)
+        ok = bend > cos_max
+        ok &= (dist < 1e-6) | ((np.sum(unit * t_out, 1) > cos_max) & (np.sum(unit * f_in, 1) > cos_max))
+        a, b, dist, bend = a[ok], b[ok], dist[ok], bend[ok]
+        if not a.size:
+            return s
+        score = dist / cfg.reconnect_mm + (1.0 - bend)
+        best_a = np.full(gi.size, np.inf)
+        best_b = np.full(fi.size, np.inf)
+        np.minimum.at(best_a, a, score)
+        np.minimum.at(best_b, b, score)
+        take = (score == best_a[a]) & (score == best_b[b])
+        a, b = a[take], b[take]
+        _, first = np.unique(a, return_index=True)  # ties: one partner each
+        a, b = a[first], b[first]
+        _, first = np.unique(b, return_index=True)
+        a, b = a[first], b[first]
+        if not a.size:
+            return s
+        s = _join(s, gi[a], fi[b])
+    return s
+
+
+def _join(s: Strands, head: np.ndarray, tail: np.ndarray) -> Strands:
+    """Strand ``head[i]`` followed by strand ``tail[i]``, keeping ``head[i]``'s root attributes;
+    the other strands unchanged (joined strands take the heads' places)."""
+    order = np.arange(s.n_strands)
+    gone = np.zeros(s.n_strands, bool)
+    gone[tail] = True
+    keep = order[~gone]
+    partner = np.full(s.n_strands, -1)
+    partner[head] = tail
+    counts = s.counts[keep] + np.where(partner[keep] >= 0, s.counts[np.maximum(partner[keep], 0)], 0)
+    offsets = np.zeros(keep.size + 1, np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    pidx_a, _ = polyline.gather_index(s.offsets, keep)
+    dst_a = np.arange(pidx_a.size) + np.repeat(
+        offsets[:-1] - np.cumsum(np.r_[0, s.counts[keep][:-1]]), s.counts[keep]
+    )
+    joined = keep[partner[keep] >= 0]
+    pidx_b, _ = polyline.gather_index(s.offsets, partner[joined])
+    slot = np.searchsorted(keep, joined)
+    base_b = offsets[slot] + s.counts[joined]
+    dst_b = np.arange(pidx_b.size) + np.repeat(
+        base_b - np.cumsum(np.r_[0, s.counts[partner[joined]][:-1]]), s.counts[partner[joined]]
+    )
+    src = np.empty(offsets[-1], np.int64)
+    src[dst_a] = pidx_a
+    src[dst_b] = pidx_b
+    kw = {k: getattr(s, k)[keep] for k in ("root_uv", "root_face", "root_bary", "region", "grounded")}
+    for k in ("widths", "colors"):
+        v = getattr(s, k)
+        kw[k] = None if v is None else v[src]
+    return Strands(s.points[src], offsets, **kw)
+
+
 def complete_flying(
     s: Strands,
     mesh: HeadMesh,
@@ -192,8 +288,11 @@ def complete_flying(
     first in the result, then the completed ones.
     """
     cfg = cfg or CompletionConfig()
+    if not cfg.enabled or s.grounded.all():
+        return s, 0
+    s = reconnect_flying(s, cfg, direction_mm)
     flying = ~s.grounded
-    if not cfg.enabled or not flying.any():
+    if not flying.any():
         return s, 0
     trusted = s[~flying]
     fly = s[flying]
@@ -279,10 +378,14 @@ def complete_flying_reference(
     cfg: CompletionConfig | None = None,
     direction_mm: float = 1.0,
 ) -> tuple[Strands, int]:
-    """Plain per-strand, per-step version of :func:`complete_flying` (for tests)."""
+    """Plain per-strand, per-step version of :func:`complete_flying`'s growing (for tests;
+    reconnection runs first, as there)."""
     cfg = cfg or CompletionConfig()
+    if not cfg.enabled or s.grounded.all():
+        return s, 0
+    s = reconnect_flying(s, cfg, direction_mm)
     flying = ~s.grounded
-    if not cfg.enabled or not flying.any():
+    if not flying.any():
         return s, 0
     trusted = s[~flying]
     fly = s[flying]

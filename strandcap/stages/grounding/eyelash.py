@@ -32,7 +32,9 @@ class EyelashGroundingConfig:
         vote_radius_mm: trusted lashes within this radius vote for the flying ones (2 mm,
             a few lash spacings along the lid).
         vote_fraction: share of votes that decides (paper: 0.6, as for beards).
-        completion: step III.3 (d_max 3 mm: a lash root is never far from the lid).
+        completion: step III.3 (search 2 mm, d_max 6 mm: lash pieces broken off their base sit
+            up to a lash length from the lid; measured on the synthetic lashes, F1 at 0.2 mm
+            0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm).
     """
 
     surface_mm: float = 0.8
@@ -40,7 +42,7 @@ class EyelashGroundingConfig:
     vote_radius_mm: float = 2.0
     vote_fraction: float = 0.6
     completion: CompletionConfig = field(
-        default_factory=lambda: CompletionConfig(search_mm=1.5, max_grow_mm=3.0)
+        default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0)
     )
 
 

@@ -1,0 +1,245 @@
+"""Stages II+III (issue 4) on stage-I-like Gaussians from the synthetic grooms.
+
+    .venv/bin/python benchmarks/bench_tracing.py quality    # eyebrow, eyelash, dense beard
+    .venv/bin/python benchmarks/bench_tracing.py ablations  # the paper's four ablations, one table
+    .venv/bin/python benchmarks/bench_tracing.py scale      # 1M and 4.2M Gaussians via `strandcap trace`
+
+Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
+"Ours" row. The scale rows run the CLI in a child process (its own peak RSS) on a beard of ~1M
+Gaussians and a long beard of ~4.2M, print per-step timings and score the long beard too.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_mb, report  # noqa: E402
+
+from strandcap.eval import evaluate  # noqa: E402
+from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.stages.grounding import (  # noqa: E402
+    BeardGroundingConfig,
+    EyebrowGroundingConfig,
+    GroundingConfig,
+    frontal_coordinates,
+    ground,
+)
+from strandcap.stages.tracing import (  # noqa: E402
+    TRACE_PRESETS,
+    MeanShiftConfig,
+    TracingConfig,
+    trace_gaussians,
+)
+from strandcap.synth.gaussians import gaussians_from_strands  # noqa: E402
+from strandcap.synth.grooms import STYLES, make_groom  # noqa: E402
+from strandcap.synth.head import load_head  # noqa: E402
+
+PAPER = {
+    "eyebrow": (0.622, 0.541, 0.806, 0.854, 0.953, 0.985),
+    "eyelash": (0.729, 0.641, 0.972, 0.966, 0.996, 0.996),
+    "beard": (0.922, 0.630, 0.992, 0.867, 0.996, 0.991),
+}
+ROOT_GOAL = {"eyebrow": 0.98, "eyelash": 0.98, "beard": 0.95, "mustache": 0.95}
+GRAVITY = (0.0, -1.0, 0.0)
+
+
+def fmt_scores(ev) -> str:
+    return " / ".join(f"{x.f1:.3f}, {x.sc:.3f}" for x in ev.scores)
+
+
+def fmt_roots(ev) -> str:
+    return " / ".join(f"{x.root_accuracy:.3f}" for x in ev.scores)
+
+
+def pipeline(g, skin, q, hair, tracing=None, grounding=None):
+    """Stage II + III; returns strands and per-step seconds."""
+    steps = {}
+    tcfg = tracing or TracingConfig(region=hair)
+    s = trace_gaussians(g, skin, tcfg, q, on_step=lambda n, sec, _: steps.__setitem__(n, sec))
+    t = time.perf_counter()
+    s = ground(s, skin, GRAVITY, grounding or GroundingConfig(region=hair), q)
+    steps["ground"] = time.perf_counter() - t
+    return s, steps
+
+
+def quality_row(groom, skin, q):
+    hair = STYLES[groom].hair_type
+    gt = make_groom(groom, skin, seed=0)
+    g = gaussians_from_strands(gt, skin, seed=0)
+    s, steps = pipeline(g, skin, q, hair)
+    ev = evaluate(s, gt, region=hair)
+    paper = PAPER[hair if hair in PAPER else "beard"]
+    ok_f1_sc = all(x.f1 >= paper[2 * i] and x.sc >= paper[2 * i + 1] for i, x in enumerate(ev.scores))
+    ok_root = min(x.root_accuracy for x in ev.scores) >= ROOT_GOAL[hair]
+    return {
+        "benchmark": f"{groom}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}), "
+        f"{100 * s.grounded.mean():.0f}% rooted; " + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
+        "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}",
+        "goal": "paper "
+        + " / ".join(f"{paper[i]:.3f}, {paper[i + 1]:.3f}" for i in (0, 2, 4))
+        + f"; root >= {ROOT_GOAL[hair]}",
+        "ok": ok_f1_sc and ok_root,
+        "evaluation": ev.to_dict(),
+        "seconds": steps,
+    }
+
+
+def glabella_subset(s, skin, gt):
+    """Strands whose midpoint lies in the innermost quarter of each brow (as the GT spans it)."""
+    cfg = EyebrowGroundingConfig()
+    a_gt, _, _ = frontal_coordinates(0.5 * (gt.roots + gt.tips), skin, GRAVITY, cfg)
+    lo = a_gt.min()
+    cut = lo + 0.25 * (a_gt.max() - lo)
+    a, _, _ = frontal_coordinates(0.5 * (s.roots + s.tips), skin, GRAVITY, cfg)
+    return s[a <= cut], gt[a_gt <= cut]
+
+
+def ablations(skin, q):
+    rows = []
+    # stage II ablations on the dense beard (crossings) and the eyebrow (SC)
+    for groom in ("beard", "eyebrow"):
+        hair = STYLES[groom].hair_type
+        gt = make_groom(groom, skin, seed=0)
+        g = gaussians_from_strands(gt, skin, seed=0)
+        preset = TRACE_PRESETS[hair]
+        variants = {
+            "full method": TracingConfig(region=hair),
+            "no crossing-aware suppression": TracingConfig(
+                region=hair, trace=replace(preset, crossing_aware=False)
+            ),
+            "no opacity weighting": TracingConfig(
+                region=hair,
+                mean_shift=MeanShiftConfig(opacity_weighting=False),
+                trace=replace(preset, opacity_weighting=False),
+            ),
+        }
+        for name, tcfg in variants.items():
+            s, steps = pipeline(g, skin, q, hair, tracing=tcfg)
+            ev = evaluate(s, gt, region=hair)
+            rows.append(
+                {
+                    "benchmark": f"{groom}: {name} ({s.n_strands} strands)",
+                    "value": "recall "
+                    + " / ".join(f"{x.recall:.3f}" for x in ev.scores)
+                    + f"; F1, SC {fmt_scores(ev)}",
+                    "evaluation": ev.to_dict(),
+                }
+            )
+            if groom == "beard" and name == "full method":
+                traced_beard = (s, gt)
+            if groom == "eyebrow" and name == "full method":
+                traced_brow = (s, gt)
+    # stage III ablations: gravity for beards, projection for eyebrows near the glabella
+    s, gt = traced_beard
+    for name, cfg in {
+        "gravity-blended reference (full)": BeardGroundingConfig(),
+        "normal-only reference": BeardGroundingConfig(use_gravity=False),
+    }.items():
+        out = ground(s.reverse(), skin, GRAVITY, GroundingConfig(region="beard", beard=cfg), q)
+        ev = evaluate(out, gt, region="beard")
+        rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
+    s, gt = traced_brow
+    for name, method in {"projection (full)": "projection", "3D proximity": "proximity"}.items():
+        cfg = GroundingConfig(region="eyebrow", eyebrow=EyebrowGroundingConfig(method=method))
+        out = ground(s.reverse(), skin, GRAVITY, cfg, q)
+        sub, sub_gt = glabella_subset(out, skin, gt)
+        ev_all = evaluate(out, gt, region="eyebrow")
+        ev = evaluate(sub, sub_gt, region="eyebrow")
+        rows.append(
+            {
+                "benchmark": f"eyebrow grounding: {name}",
+                "value": f"root acc near the glabella {fmt_roots(ev)} ({sub.n_strands} strands); "
+                f"whole brow {fmt_roots(ev_all)}",
+            }
+        )
+    return rows
+
+
+CHILD = """
+import resource, sys
+from strandcap.cli import app
+try:
+    app(sys.argv[1:], standalone_mode=False)
+finally:
+    print("PEAK_RSS_MB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, file=sys.stderr)
+"""
+
+
+def scale(skin):
+    from strandcap.io import read_strands, write_gaussians, write_mesh
+
+    rows = []
+    work = Path(tempfile.mkdtemp(prefix="strandcap-scale-"))
+    write_mesh(skin, work / "head.obj")
+    cases = [
+        ("beard ~1M", "beard", {"count": 26000}, 60.0),
+        ("long beard ~4.2M", "long_beard", {}, 300.0),
+    ]
+    for label, groom, kw, limit in cases:
+        gt = make_groom(groom, skin, seed=0, **kw)
+        g = gaussians_from_strands(gt, skin, seed=0)
+        write_gaussians(g, work / f"{groom}.ply")
+        out = work / f"{groom}.usdc"
+        cmd = [
+            sys.executable,
+            "-c",
+            CHILD,
+            "trace",
+            str(work / f"{groom}.ply"),
+            "--mesh",
+            str(work / "head.obj"),
+            "--region",
+            "beard",
+            "--out",
+            str(out),
+            "--overwrite",
+        ]
+        t = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t
+        if r.returncode != 0:
+            raise SystemExit(r.stderr)
+        peak = float(r.stderr.rsplit("PEAK_RSS_MB", 1)[1].split()[0])
+        rec = json.loads(Path(str(out) + ".json").read_text())
+        s = read_strands(out)
+        ev = evaluate(s, gt, region="beard")
+        compute = sum(rec["timings_s"].values())
+        rows.append(
+            {
+                "benchmark": f"{label}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}); "
+                + ", ".join(f"{k} {v:.1f} s" for k, v in rec["timings_s"].items()),
+                "value": f"stages II+III {compute:.0f} s (command {wall:.0f} s incl. reading/writing), "
+                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}",
+                "goal": f"< {limit:.0f} s" + (", < 8 GB" if limit > 100 else ""),
+                "ok": wall < limit and (peak < 8192 or limit < 100),
+                "evaluation": ev.to_dict(),
+                "record": rec,
+            }
+        )
+    return rows
+
+
+def main():
+    what = sys.argv[1:] or ["quality"]
+    skin = load_head()
+    q = MeshQuery(skin)
+    rows = []
+    if "quality" in what:
+        rows += [quality_row(gm, skin, q) for gm in ("eyebrow", "eyelash", "beard")]
+    if "ablations" in what:
+        rows += ablations(skin, q)
+    if "scale" in what:
+        rows += scale(skin)
+    rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
+    report("bench_tracing_" + "_".join(what), rows)
+
+
+if __name__ == "__main__":
+    main()
