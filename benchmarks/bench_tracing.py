@@ -101,8 +101,96 @@ def glabella_subset(s, skin, gt):
     return s[a <= cut], gt[a_gt <= cut]
 
 
+DOCS = Path(__file__).parent.parent / "docs" / "tracing"
+
+
+def root_correct(pred, gt):
+    """Per predicted strand: True / False where most of its points near GT (0.5 mm, 20 deg) run
+    the same / the opposite way as that GT; None-like (-1) where undecided. ``(S,)`` int8."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    d, i = cKDTree(gt.points).query(pred.points, distance_upper_bound=0.5, workers=-1)
+    ok = np.isfinite(d)
+    dots = np.sum(pred.tangents() * gt.tangents()[np.where(ok, i, 0)], 1)
+    ok &= np.abs(dots) > np.cos(np.radians(20))
+    sid = np.repeat(np.arange(pred.n_strands), pred.counts)
+    fw = np.bincount(sid, weights=ok & (dots > 0), minlength=pred.n_strands)
+    bw = np.bincount(sid, weights=ok & (dots < 0), minlength=pred.n_strands)
+    return np.where(fw + bw < 2, -1, (fw > bw).astype(np.int8)).astype(np.int8)
+
+
+def picture(strands, gt, skin, q, eye, target, name, title):
+    """Strands over the skin from ``eye``: green = root at the GT root end, red = reversed."""
+    import cv2
+    import numpy as np
+
+    from strandcap.core import Cameras
+    from strandcap.core.cameras import look_at
+    from strandcap.io.images import write_image
+    from strandcap.render.preview import render_preview
+
+    w = h = 640
+    K = np.array([[2.2 * w, 0, w / 2], [0, 2.2 * w, h / 2], [0, 0, 1.0]])
+    cams = Cameras(look_at(eye, target)[None], K[None], [w], [h])
+    ok = root_correct(strands, gt)
+    colors = np.where(
+        (ok == 1)[:, None], [0.1, 0.6, 0.1], np.where((ok == 0)[:, None], [0.9, 0.1, 0.1], [0.5] * 3)
+    )
+    img = render_preview(cams, 0, skin, strands, strand_colors=colors, query=q)
+    img = np.ascontiguousarray((img * 255).astype(np.uint8))
+    cv2.putText(img, title, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    DOCS.mkdir(parents=True, exist_ok=True)
+    write_image(DOCS / name, img.astype(np.float32) / 255.0)
+
+
+def crossing_patch(n_per_layer=200, angle_deg=35.0, spacing_mm=0.35, seed=0):
+    """A dense patch of two crossing layers of straight 12 mm strands in one plane (no mesh)."""
+    import numpy as np
+
+    from strandcap.core import Strands
+
+    rng = np.random.default_rng(seed)
+    polys = []
+    for layer, ang in enumerate((0.0, np.radians(angle_deg))):
+        d = np.array([np.cos(ang), np.sin(ang), 0.0])
+        perp = np.array([-np.sin(ang), np.cos(ang), 0.0])
+        for k in range(n_per_layer):
+            c = (k - n_per_layer / 2) * spacing_mm * perp + rng.normal(0, 0.03, 3) * [1, 1, 0]
+            c[2] = 0.03 * layer
+            t = np.linspace(-6.0, 6.0, 49)[:, None]
+            polys.append(c + t * d)
+    return Strands.from_list(polys)
+
+
 def ablations(skin, q):
     rows = []
+    # crossing-aware suppression where it matters: a dense patch of crossing strands, scored
+    # after tracing alone and after stitching (which re-joins strands broken at crossings)
+    from strandcap.stages.tracing import FilterConfig, TraceConfig, stitch, trace
+    from strandcap.stages.tracing.filtering import filter_mask, mean_shift, split_needles
+
+    gt = crossing_patch()
+    g = gaussians_from_strands(gt, None, seed=0)
+    pts = mean_shift(
+        split_needles(g.subset(filter_mask(g, FilterConfig())), FilterConfig()), MeanShiftConfig()
+    )
+    for r_c in (0.12, 0.3):
+        for name, aware in (("crossing-aware (full)", True), ("no crossing-aware suppression", False)):
+            raw = trace(pts, TraceConfig(crossing_aware=aware, cylinder_mm=r_c))
+            ev_raw = evaluate(raw, gt, region="beard")
+            st = stitch(raw)
+            ev = evaluate(st, gt, region="beard")
+            rows.append(
+                {
+                    "benchmark": f"crossing patch ({gt.n_strands}, 35 deg) cylinder {r_c} mm: {name}",
+                    "value": "traced: recall "
+                    + " / ".join(f"{x.recall:.3f}" for x in ev_raw.scores)
+                    + f", F1, SC {fmt_scores(ev_raw)} ({raw.n_strands} strands); stitched: recall "
+                    + " / ".join(f"{x.recall:.3f}" for x in ev.scores)
+                    + f", F1, SC {fmt_scores(ev)} ({st.n_strands} strands)",
+                }
+            )
     # stage II ablations on the dense beard (crossings) and the eyebrow (SC)
     for groom in ("beard", "eyebrow"):
         hair = STYLES[groom].hair_type
@@ -144,17 +232,46 @@ def ablations(skin, q):
     }.items():
         out = ground(s.reverse(), skin, GRAVITY, GroundingConfig(region="beard", beard=cfg), q)
         ev = evaluate(out, gt, region="beard")
+        tag = "gravity" if cfg.use_gravity else "normal"
+        picture(
+            out,
+            gt,
+            skin,
+            q,
+            (-160.0, -90.0, 120.0),
+            (0.0, -75.0, 40.0),
+            f"beard_{tag}.png",
+            f"beard, {name}: green = root right, red = reversed",
+        )
         rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
-    s, gt = traced_brow
+    gt_flat = make_groom("eyebrow", skin, seed=0, elevation_deg=(2.0, 6.0))
+    flat, _ = pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow")
+    for (s, gt), brow in ((traced_brow, "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
+        rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
+    return rows
+
+
+def eyebrow_grounding_rows(s, gt, skin, q, brow):
+    rows = []
     for name, method in {"projection (full)": "projection", "3D proximity": "proximity"}.items():
         cfg = GroundingConfig(region="eyebrow", eyebrow=EyebrowGroundingConfig(method=method))
         out = ground(s.reverse(), skin, GRAVITY, cfg, q)
         sub, sub_gt = glabella_subset(out, skin, gt)
+        picture(
+            out,
+            gt,
+            skin,
+            q,
+            (0.0, 30.0, 330.0),
+            (0.0, 20.0, 60.0),
+            f"eyebrow_{'flat_' if 'flat' in brow else ''}{method}.png",
+            f"{brow}, {name} grounding: green = root right, red = reversed",
+        )
         ev_all = evaluate(out, gt, region="eyebrow")
         ev = evaluate(sub, sub_gt, region="eyebrow")
         rows.append(
             {
-                "benchmark": f"eyebrow grounding: {name}",
+                "benchmark": f"{brow} grounding: {name}",
                 "value": f"root acc near the glabella {fmt_roots(ev)} ({sub.n_strands} strands); "
                 f"whole brow {fmt_roots(ev_all)}",
             }

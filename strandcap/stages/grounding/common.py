@@ -134,13 +134,13 @@ def snap_roots(
     query: MeshQuery,
     max_mm: float,
     direction_mm: float = 1.0,
-    along_factor: float = 2.0,
+    along_factor: float = 8.0,
 ) -> Strands:
     """Snap root-first strands whose root lies within ``max_mm`` of the mesh onto it.
 
     The skin point is where the strand, continued backwards from its root along its leaving
-    direction, meets the mesh (if within ``along_factor * max_mm``), else the closest mesh
-    point: a strand then meets the skin at its own angle instead of dropping along the
+    direction, meets the mesh (if that is at most ``along_factor`` times the distance to the
+    closest mesh point), else the closest mesh point: a strand then meets the skin at its own angle instead of dropping along the
     normal. The skin point becomes the new first vertex (the old root stays, unless it is
     within 0.05 mm of the skin, where it is replaced). Snapped strands get root_face,
     root_bary, root_uv and ``grounded``; the others keep what they had.
@@ -155,7 +155,12 @@ def snap_roots(
     face, bary = hit.faces.copy(), hit.bary.astype(np.float64)
     back = -leaving_directions(s, direction_mm)[0]
     t_hit, f_hit, b_hit = query.cast(roots, back)
-    along = snapped & np.isfinite(t_hit) & (t_hit <= along_factor * max_mm)
+    # a strand lying along the skin would run far before meeting it: the continuation is taken
+    # while it is at most along_factor times the straight drop to the closest point (8: strands
+    # leaving the skin at 7 deg or more; measured on the synthetic eyebrow, F1 at 0.5 mm 0.963
+    # with 2, 0.974 with 8, where a flat drop adds a segment across the hair)
+    reach = along_factor * np.maximum(hit.distance, 0.05)
+    along = snapped & np.isfinite(t_hit) & (t_hit <= reach)
     skin[along] = roots[along] + t_hit[along, None] * back[along]
     face[along] = f_hit[along]
     bary[along] = b_hit[along]
