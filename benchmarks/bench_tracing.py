@@ -297,7 +297,7 @@ def scale(skin):
     write_mesh(skin, work / "head.obj")
     cases = [
         ("beard ~1M", "beard", {"count": 26000}, 60.0),
-        ("long beard ~4.2M", "long_beard", {}, 300.0),
+        ("long beard ~4.2M", "long_beard", {"count": 33500}, 300.0),
     ]
     for label, groom, kw, limit in cases:
         gt = make_groom(groom, skin, seed=0, **kw)

@@ -140,10 +140,11 @@ def snap_roots(
 
     The skin point is where the strand, continued backwards from its root along its leaving
     direction, meets the mesh (if that is at most ``along_factor`` times the distance to the
-    closest mesh point), else the closest mesh point: a strand then meets the skin at its own angle instead of dropping along the
-    normal. The skin point becomes the new first vertex (the old root stays, unless it is
-    within 0.05 mm of the skin, where it is replaced). Snapped strands get root_face,
-    root_bary, root_uv and ``grounded``; the others keep what they had.
+    closest mesh point), else the closest mesh point: a strand then meets the skin at its own
+    angle instead of dropping along the normal. The skin point becomes the new first vertex
+    (the old root stays, unless it is within 0.05 mm of the skin, where it is replaced).
+    Snapped strands get root_face, root_bary, root_uv and ``grounded``; the others keep what
+    they had.
     """
     n = s.n_strands
     if n == 0:
