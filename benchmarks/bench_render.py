@@ -23,14 +23,15 @@ torch.set_num_threads(2)
 n, res, channels, reps = (int(x) for x in sys.argv[1:4] + sys.argv[5:6])
 backend = sys.argv[4]
 g = torch.Generator().manual_seed(0)
-# hair-like needles in a 60 mm box 300 mm in front of the camera: footprints of a few pixels
-means = torch.cat([(torch.rand(n, 2, generator=g) - 0.5) * 60, 300 + 60 * torch.rand(n, 1, generator=g)], 1)
+# hair-like needles (~1 mm) filling a 100 mm box 300 mm in front of the camera, which the view
+# spans: footprints of a few pixels, like stage I of a face crop
+means = torch.cat([(torch.rand(n, 2, generator=g) - 0.5) * 100, 300 + 60 * torch.rand(n, 1, generator=g)], 1)
 quats = torch.randn(n, 4, generator=g)
-log_scales = torch.log(torch.tensor([0.4, 0.04, 0.04]) * (0.5 + torch.rand(n, 3, generator=g)))
+log_scales = torch.log(torch.tensor([0.5, 0.05, 0.05]) * (0.5 + torch.rand(n, 3, generator=g)))
 opac = 0.2 + 0.7 * torch.rand(n, generator=g)
 feats = torch.rand(n, channels - 1, generator=g)  # + depth = channels composited values
 params = [x.float().requires_grad_(True) for x in (means, quats, log_scales, opac, feats)]
-f = 1.4 * res
+f = 3.0 * res
 K = torch.tensor([[f, 0, res / 2], [0, f, res / 2], [0, 0, 1.0]])
 md = torch.full((res, res), 330.0)  # a skin plane in the middle of the box: gating does work
 times = []

@@ -77,7 +77,8 @@ def test_a_mesh_in_front_of_every_gaussian_renders_empty():
     front = torch.full((H, W), 10.0, dtype=torch.float64)  # every Gaussian is at z >= 60
     for backend in ("torch", "numba"):
         out = render(params, backend, front)
-        assert float(out.alpha.abs().max()) == 0.0 and float(out.features.abs().max()) == 0.0
+        assert float(out.alpha.detach().abs().max()) == 0.0
+        assert float(out.features.detach().abs().max()) == 0.0
         # the ablation (no gate) renders them
         assert float(render(params, backend, front, gate=False).alpha.detach().max()) > 0.5
 

@@ -180,6 +180,32 @@ def _alpha(px, py, g, means2d, conics, opac):
     return min(ALPHA_MAX, opac[g] * gauss), dx, dy, gauss
 
 
+@numba.njit(cache=True, inline="always")
+def _footprint(g, means2d, conics, opac, x0, y0, tile, w, h):
+    """Pixel box (inclusive) of the tile where Gaussian g can reach alpha >= 1/255; empty if
+    none. Along the major axis alpha = o exp(-r^2 / 2 lambda) hits 1/255 at r = sqrt(2 lambda
+    ln(255 o)), lambda the largest eigenvalue of the 2D covariance (1 / smallest of the conic)."""
+    o = opac[g]
+    if o * 255.0 < 1.0:
+        return 1, 0, 1, 0
+    a, b, c = conics[g, 0], conics[g, 1], conics[g, 2]
+    mid = 0.5 * (a + c)
+    lam_min = mid - np.sqrt(max(mid * mid - (a * c - b * b), 0.0))
+    if lam_min <= 0.0:
+        return x0, min(x0 + tile, w) - 1, y0, min(y0 + tile, h) - 1
+    r = np.sqrt(2.0 * np.log(255.0 * o) / lam_min) + 1.0
+    mx, my = means2d[g, 0] - 0.5, means2d[g, 1] - 0.5  # pixel centres at +0.5
+    bx0 = max(int(np.floor(mx - r)), x0)
+    bx1 = min(int(np.ceil(mx + r)), min(x0 + tile, w) - 1)
+    by0 = max(int(np.floor(my - r)), y0)
+    by1 = min(int(np.ceil(my + r)), min(y0 + tile, h) - 1)
+    return bx0, bx1, by0, by1
+
+
+# Both kernels walk each tile Gaussian by Gaussian (front to back, or back to front), touching
+# only the pixels of its footprint, with the per-pixel state (transmittance, done, ...) kept in
+# tile-sized arrays: per pixel the order and the arithmetic are exactly those of the per-pixel
+# formulation, at a fraction of the work.
 @numba.njit(parallel=True, cache=True)
 def _forward(
     means2d,
@@ -207,34 +233,41 @@ def _forward(
         if a == b:
             continue
         ty, tx = t // tiles_x, t % tiles_x
-        for ly in range(tile):
-            y = ty * tile + ly
-            if y >= h:
+        x0, y0 = tx * tile, ty * tile
+        T = np.ones((tile, tile))
+        done = np.zeros((tile, tile), np.bool_)
+        stop = np.full((tile, tile), a, np.int64)
+        n_done = 0
+        n_pix = (min(x0 + tile, w) - x0) * (min(y0 + tile, h) - y0)
+        for e in range(a, b):
+            if n_done == n_pix:
                 break
-            for lx in range(tile):
-                x = tx * tile + lx
-                if x >= w:
-                    break
-                px, py = x + 0.5, y + 0.5
-                T = 1.0
-                stop = a
-                for e in range(a, b):
-                    g = ids[e]
+            g = ids[e]
+            bx0, bx1, by0, by1 = _footprint(g, means2d, conics, opac, x0, y0, tile, w, h)
+            for y in range(by0, by1 + 1):
+                for x in range(bx0, bx1 + 1):
+                    ly, lx = y - y0, x - x0
+                    if done[ly, lx]:
+                        continue
                     if gated and depths[g] > md[y, x] + eps:
                         continue
-                    al, dx, dy, gauss = _alpha(px, py, g, means2d, conics, opac)
+                    al, dx, dy, gauss = _alpha(x + 0.5, y + 0.5, g, means2d, conics, opac)
                     if al < ALPHA_MIN:
                         continue
-                    test = T * (1.0 - al)
+                    test = T[ly, lx] * (1.0 - al)
                     if test < T_MIN:
-                        break
-                    wgt = al * T
+                        done[ly, lx] = True
+                        n_done += 1
+                        continue
+                    wgt = al * T[ly, lx]
                     for k in range(c):
                         out[y, x, k] += feats[g, k] * wgt
-                    T = test
-                    stop = e + 1
-                trans[y, x] = T
-                last[y, x] = stop
+                    T[ly, lx] = test
+                    stop[ly, lx] = e + 1
+        for y in range(y0, min(y0 + tile, h)):
+            for x in range(x0, min(x0 + tile, w)):
+                trans[y, x] = T[y - y0, x - x0]
+                last[y, x] = stop[y - y0, x - x0]
 
 
 @numba.njit(parallel=True, cache=True)
@@ -269,38 +302,36 @@ def _backward(
         if a == b:
             continue
         ty, tx = t // tiles_x, t % tiles_x
-        acc = np.empty(c)
-        for ly in range(tile):
-            y = ty * tile + ly
-            if y >= h:
-                break
-            for lx in range(tile):
-                x = tx * tile + lx
-                if x >= w:
-                    break
-                px, py = x + 0.5, y + 0.5
-                T_final = trans[y, x]
-                T = T_final  # transmittance after the current Gaussian, walking backwards
-                acc[:] = 0.0  # sum over Gaussians behind of f_j alpha_j T_j
-                gt = g_trans[y, x]
-                for e in range(last[y, x] - 1, a - 1, -1):
-                    g = ids[e]
+        x0, y0 = tx * tile, ty * tile
+        T = np.empty((tile, tile))  # transmittance behind the current Gaussian, walking back
+        acc = np.zeros((tile, tile, c))  # sum over the Gaussians behind of f_j alpha_j T_j
+        for y in range(y0, min(y0 + tile, h)):
+            for x in range(x0, min(x0 + tile, w)):
+                T[y - y0, x - x0] = trans[y, x]
+        for e in range(b - 1, a - 1, -1):
+            g = ids[e]
+            bx0, bx1, by0, by1 = _footprint(g, means2d, conics, opac, x0, y0, tile, w, h)
+            for y in range(by0, by1 + 1):
+                for x in range(bx0, bx1 + 1):
+                    if e >= last[y, x]:
+                        continue
+                    ly, lx = y - y0, x - x0
                     if gated and depths[g] > md[y, x] + eps:
                         continue
-                    al, dx, dy, gauss = _alpha(px, py, g, means2d, conics, opac)
+                    al, dx, dy, gauss = _alpha(x + 0.5, y + 0.5, g, means2d, conics, opac)
                     if al < ALPHA_MIN:
                         continue
-                    T_i = T / (1.0 - al)
+                    T_i = T[ly, lx] / (1.0 - al)
                     wgt = al * T_i
                     d_alpha = 0.0
                     for k in range(c):
                         go = g_out[y, x, k]
                         e_feat[e, k] += wgt * go
-                        d_alpha += go * (T_i * feats[g, k] - acc[k] / (1.0 - al))
-                        acc[k] += feats[g, k] * wgt
+                        d_alpha += go * (T_i * feats[g, k] - acc[ly, lx, k] / (1.0 - al))
+                        acc[ly, lx, k] += feats[g, k] * wgt
                     # transmittance output: T_final = prod (1 - alpha_j)
-                    d_alpha += gt * (-T_final / (1.0 - al))
-                    T = T_i
+                    d_alpha += g_trans[y, x] * (-trans[y, x] / (1.0 - al))
+                    T[ly, lx] = T_i
                     if opac[g] * gauss > ALPHA_MAX:
                         continue  # clamped: no gradient through alpha
                     e_opac[e] += d_alpha * gauss
