@@ -98,6 +98,26 @@ def gabor_kernels_radius(cfg: OrientationConfig) -> int:
     return int(math.ceil(3.0 * max(cfg.sigma_x, cfg.sigma_y)))
 
 
+def _fast_size(n: int) -> int:
+    """Smallest 5-smooth integer >= n (FFT sizes with only factors 2, 3, 5 are fastest)."""
+    while True:
+        m = n
+        for f in (2, 3, 5):
+            while m % f == 0:
+                m //= f
+        if m == 1:
+            return n
+        n += 1
+
+
+def _pad(x: torch.Tensor, p: int) -> torch.Tensor:
+    """Reflect-101 pad by ``p``, then zeros up to fast FFT sizes (beyond the reach of any
+    kernel from the kept centre, so the crop is exact)."""
+    x = torch.nn.functional.pad(x[None, None], (p, p, p, p), mode="reflect")[0, 0]
+    h, w = x.shape
+    return torch.nn.functional.pad(x, (0, _fast_size(w) - w, 0, _fast_size(h) - h))
+
+
 def _spectra(kernels: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
     """rfft2 of ``kernels (K, k, k)`` centred at the origin of an ``shape`` grid: ``(K, H, W//2+1)``."""
     k = kernels.shape[-1]
@@ -128,7 +148,7 @@ def orientation_map(image, cfg: OrientationConfig | None = None):
     p = _pad_size(cfg)
     if min(h, w) <= p:
         raise ValueError(f"image of {w}x{h} px is too small for the orientation filters (needs > {p} px)")
-    padded = torch.nn.functional.pad(gray[None, None], (p, p, p, p), mode="reflect")[0, 0]
+    padded = _pad(gray, p)
     shape = tuple(padded.shape)
     dev = padded.device
     dog = torch.as_tensor(
@@ -140,7 +160,7 @@ def orientation_map(image, cfg: OrientationConfig | None = None):
     spec = torch.fft.rfft2(padded) * _spectra(dog, shape)[0]
     # band-passed image, cropped and padded again so the Gabor stage sees reflect-101 borders
     band = torch.fft.irfft2(spec, s=shape)[p : p + h, p : p + w]
-    band_p = torch.nn.functional.pad(band[None, None], (p, p, p, p), mode="reflect")[0, 0]
+    band_p = _pad(band, p)
     spec = torch.fft.rfft2(band_p)
     gab = torch.as_tensor(gabor_kernels(cfg), dtype=torch.float32, device=dev)
     theta = torch.as_tensor(cfg.angles(), dtype=torch.float32, device=dev)
@@ -183,19 +203,24 @@ def _undirected(d):
     return torch.minimum(d, math.pi - d)
 
 
-def orientation_map_reference(image, cfg: OrientationConfig | None = None):
-    """Plain version of :func:`orientation_map`: OpenCV filtering kernel by kernel, numpy."""
+def gabor_responses_reference(image, cfg: OrientationConfig | None = None) -> np.ndarray:
+    """|band-passed image * g_k| for every kernel, ``(K, H, W)`` float64, by OpenCV filtering."""
     import cv2
 
     cfg = cfg or OrientationConfig()
     gray = np.asarray(to_gray(np.asarray(image, np.float64)), np.float64)
-    fine = cv2.filter2D(gray, -1, gaussian_kernel(cfg.dog_sigmas[0]), borderType=cv2.BORDER_REFLECT_101)
-    coarse = cv2.filter2D(gray, -1, gaussian_kernel(cfg.dog_sigmas[1]), borderType=cv2.BORDER_REFLECT_101)
+    border = cv2.BORDER_REFLECT_101
+    fine = cv2.filter2D(gray, -1, gaussian_kernel(cfg.dog_sigmas[0]), borderType=border)
+    coarse = cv2.filter2D(gray, -1, gaussian_kernel(cfg.dog_sigmas[1]), borderType=border)
     band = fine - coarse
+    return np.stack([np.abs(cv2.filter2D(band, -1, g, borderType=border)) for g in gabor_kernels(cfg)])
+
+
+def orientation_map_reference(image, cfg: OrientationConfig | None = None):
+    """Plain version of :func:`orientation_map`: OpenCV filtering kernel by kernel, numpy."""
+    cfg = cfg or OrientationConfig()
     theta = cfg.angles()
-    f = np.stack(
-        [np.abs(cv2.filter2D(band, -1, g, borderType=cv2.BORDER_REFLECT_101)) for g in gabor_kernels(cfg)]
-    )
+    f = gabor_responses_reference(image, cfg)
     k = np.argmax(f, axis=0)
     angle = theta[k]
     d = np.remainder(theta[:, None, None] - angle[None], np.pi)
