@@ -220,6 +220,56 @@ def synth(
     _guard(run)
 
 
+@app.command()
+def orient(
+    capture: Annotated[Path, typer.Argument(help="Capture folder.")],
+    out: Annotated[
+        Path | None, typer.Option(help="Folder for the maps (default CAPTURE/orientation).")
+    ] = None,
+    orientations: Annotated[int, typer.Option(help="Number of Gabor orientations over 180 deg.")] = 180,
+    unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace existing maps.")] = False,
+):
+    """Stage 0: Gabor orientation maps (angle, confidence) per view, with preview PNGs."""
+    from strandcap.logging_utils import progress
+
+    def run():
+        import numpy as np
+
+        from strandcap.io import CaptureOptions, load_capture
+        from strandcap.io.images import write_image
+        from strandcap.stages.orientation import (
+            OrientationConfig,
+            orientation_map,
+            orientation_preview,
+            save_orientations,
+        )
+        from strandcap.stages.orientation.maps import OrientationMaps
+
+        if orientations < 2:
+            raise StrandcapError(f"--orientations must be at least 2, got {orientations}")
+        cap = load_capture(capture, CaptureOptions(unit_mm=unit_mm))
+        folder = out or (capture / "orientation")
+        targets = [folder / f"{v.name}.npz" for v in cap.views]
+        if not overwrite and any(t.exists() for t in targets):
+            raise StrandcapError(
+                f"{folder}: orientation maps already exist (pass --overwrite to replace them)"
+            )
+        (folder / "preview").mkdir(parents=True, exist_ok=True)
+        cfg = OrientationConfig(n_orientations=orientations)
+        t0 = time.perf_counter()
+        for v, target in zip(progress(cap.views, desc="orientation maps", unit="view"), targets, strict=True):
+            angle, conf, _ = orientation_map(v.image, cfg)
+            save_orientations(OrientationMaps(v.name, angle, conf), target)
+            matte = None
+            if v.mattes:
+                matte = np.max(np.stack(list(v.mattes.values())), axis=0)
+            write_image(folder / "preview" / f"{v.name}.png", orientation_preview(angle, conf, matte))
+        log.info("wrote %d orientation maps to %s in %.1f s", len(targets), folder, time.perf_counter() - t0)
+
+    _guard(run)
+
+
 def _parse_vector(text: str, what: str):
     try:
         v = [float(x) for x in text.replace(",", " ").split()]

@@ -17,7 +17,7 @@ def run(*args):
 
 
 @pytest.mark.parametrize(
-    "cmd", ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace"]
+    "cmd", ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace", "orient"]
 )
 def test_every_subcommand_has_help(cmd):
     r = run(cmd, "--help")
@@ -114,3 +114,19 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     r = run("trace", d / "broken.ply", "--mesh", d / "head.obj", "--out", d / "x.usdc")
     assert r.returncode == 1 and "broken.ply" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (d / "x.usdc").exists() and not (d / "x.usdc.json").exists()
+
+
+def test_orient_writes_maps_and_previews_per_view(tmp_path):
+    from strandcap.stages.orientation import load_orientations
+
+    write_native_capture(tmp_path / "cap", n_views=2)
+    r = run("orient", tmp_path / "cap")
+    assert r.returncode == 0, r.stderr
+    maps = sorted((tmp_path / "cap" / "orientation").glob("*.npz"))
+    assert len(maps) == 2 and len(list((tmp_path / "cap" / "orientation" / "preview").glob("*.png"))) == 2
+    m = load_orientations(maps[0])
+    assert m.angle.shape == (48, 64) and np.isfinite(m.angle).all()
+    r = run("orient", tmp_path / "cap")
+    assert r.returncode == 1 and "already exist" in r.stderr
+    r = run("orient", tmp_path / "missing")
+    assert r.returncode == 1 and "missing" in r.stderr and "Traceback" not in r.stderr

@@ -6,5 +6,22 @@ from strandcap.stages.orientation.gabor import (
     orientation_map,
     orientation_map_reference,
 )
+from strandcap.stages.orientation.maps import (
+    OrientationMaps,
+    capture_orientations,
+    load_orientations,
+    orientation_preview,
+    save_orientations,
+)
 
-__all__ = ["OrientationConfig", "gabor_kernels", "orientation_map", "orientation_map_reference"]
+__all__ = [
+    "OrientationConfig",
+    "OrientationMaps",
+    "capture_orientations",
+    "gabor_kernels",
+    "load_orientations",
+    "orientation_map",
+    "orientation_map_reference",
+    "orientation_preview",
+    "save_orientations",
+]

@@ -1,7 +1,8 @@
 """Stage 0: 2D orientation maps from a Gabor filter bank (as Neural Haircut / GaussianHaircut).
 
 Per image: grayscale, difference-of-Gaussians band-pass (sigma 0.4 and 10 px), then K real Gabor
-kernels g_k (frequency 0.23 / px, sigma 1.8 px across the strand, 2.4 px along it). The response
+kernels g_k (by default frequency 0.3 / px, sigma 1.2 px across the strand, 6 px along it; the
+scalp-hair values of Neural Haircut are 0.23, 1.8 and 2.4, see :class:`OrientationConfig`). The response
 F_k = |I * g_k|; the orientation is the strand direction of the strongest kernel, and the
 confidence 1 / (V^2 + eps) with V = sum_k d(theta*, theta_k)^2 F_k / sum_k F_k (d: undirected
 angle difference) is high where one direction dominates.
@@ -31,18 +32,22 @@ class OrientationConfig:
     Attributes:
         n_orientations: number of kernels over [0, pi) (180: one per degree).
         dog_sigmas: (fine, coarse) sigmas in px of the difference-of-Gaussians band-pass.
-        frequency: carrier frequency, cycles per px (0.23: a period of ~4.3 px, a strand pair).
+        frequency: carrier frequency, cycles per px (0.3: a period of ~3.3 px).
         sigma_x: envelope sigma across the strand (along the carrier), px.
-        sigma_y: envelope sigma along the strand, px.
+        sigma_y: envelope sigma along the strand, px. Facial hair is thin, sparse and
+            straight over a few pixels, so a long envelope pays: measured on synthetic
+            eyebrow / beard views at 512 px (64 spp), the median error above median confidence
+            is 12.4 / 13.4 deg with Neural Haircut's (0.23, 1.8, 2.4) and 9.8 / 9.7 deg with
+            these (0.3, 1.2, 6.0); 8 px gains a little more on straight hair but blurs curls.
         eps: confidence = 1 / (V^2 + eps).
         chunk: kernels filtered per batch (bounds memory: chunk x H x W complex values).
     """
 
     n_orientations: int = 180
     dog_sigmas: tuple[float, float] = (0.4, 10.0)
-    frequency: float = 0.23
-    sigma_x: float = 1.8
-    sigma_y: float = 2.4
+    frequency: float = 0.3
+    sigma_x: float = 1.2
+    sigma_y: float = 6.0
     eps: float = 1e-4
     chunk: int = 24
 
