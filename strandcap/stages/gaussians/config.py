@@ -1,0 +1,133 @@
+"""Stage I configuration (paper section 3.1; DESIGN.md "Stage I gaussians")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+
+@dataclass
+class InitConfig:
+    """Initial Gaussians: inside the mattes' visual hull, outside the mesh, near it.
+
+    Attributes:
+        count: number of initial Gaussians.
+        max_distance_mm: sampled between the skin and this far out along the normal
+            (region-dependent: brows lie on the skin, beards stand off it).
+        min_distance_mm: and at least this far out (outside the mesh).
+        candidates_factor: candidates drawn per kept Gaussian (most fall outside the hull).
+        matte_threshold: a candidate must project inside the matte (above this) in every view
+            that sees it unoccluded.
+        scale_mm: initial standard deviation along the needle axis; the others are 1/4 of it.
+    """
+
+    count: int = 20000
+    max_distance_mm: float = 2.0
+    min_distance_mm: float = 0.05
+    candidates_factor: int = 8
+    matte_threshold: float = 0.3
+    scale_mm: float = 0.25
+
+
+@dataclass
+class OptimConfig:
+    """Adam learning rates (the usual 3DGS ones; positions scale with the scene extent).
+
+    Attributes:
+        means_lr: initial position rate times the scene extent (3DGS: 1.6e-4), decaying
+            exponentially to ``means_lr_final`` by the last iteration.
+        means_lr_final: final position rate times the extent (3DGS: 1.6e-6).
+        log_scales_lr, quats_lr, opacity_lr, color_lr: 3DGS rates (5e-3, 1e-3, 5e-2, 2.5e-3).
+    """
+
+    means_lr: float = 1.6e-4
+    means_lr_final: float = 1.6e-6
+    log_scales_lr: float = 5e-3
+    quats_lr: float = 1e-3
+    opacity_lr: float = 5e-2
+    color_lr: float = 2.5e-3
+
+
+@dataclass
+class DensifyConfig:
+    """3DGS adaptive density control.
+
+    Attributes:
+        start, stop, every: densify between these iterations, every so often.
+        grad_threshold: clone / split Gaussians whose mean screen-space gradient (in
+            normalised device units, as 3DGS) exceeds this (3DGS: 2e-4).
+        split_scale_fraction: split (instead of clone) when the largest scale exceeds this
+            fraction of the scene extent (3DGS: 0.01).
+        prune_opacity: remove Gaussians whose opacity falls below this (3DGS: 0.005).
+        reset_every: reset opacities to ``reset_opacity`` this often (3DGS: 3000).
+        max_gaussians: never grow beyond this many.
+    """
+
+    start: int = 300
+    stop: int = 2400
+    every: int = 100
+    grad_threshold: float = 2e-4
+    split_scale_fraction: float = 0.01
+    prune_opacity: float = 0.005
+    reset_every: int = 1500
+    reset_opacity: float = 0.01
+    max_gaussians: int = 400_000
+
+
+@dataclass
+class LossConfig:
+    """Losses (DESIGN.md): premultiplied-matte RGB, orientation and mask.
+
+    Attributes:
+        ssim_weight: L_rgb = (1 - w) L1 + w (1 - SSIM) (paper / 3DGS: 0.2).
+        direction_weight: lambda_dir of the confidence-weighted orientation loss (0.1).
+        mask_weight: lambda_mask of L1(matte, gated accumulated opacity) (1.0).
+    """
+
+    ssim_weight: float = 0.2
+    direction_weight: float = 0.1
+    mask_weight: float = 1.0
+
+
+@dataclass
+class GaussianStageConfig:
+    """Stage I: depth-gated Gaussian optimisation.
+
+    Attributes:
+        region: the hair region whose mattes supervise (eyebrow, eyelash, mustache, stubble,
+            beard).
+        iterations: optimisation steps (one view each).
+        gate: the paper's depth gate; False is the DGR ablation (plain 3DGS compositing).
+        gate_eps_mm: tolerance of the gate (paper: 3 mm).
+        holdout_every: every n-th view is held out for evaluation (0 = none).
+        checkpoint_every: save a resumable checkpoint this often (iterations).
+        seed: initialisation and view-order seed.
+        device: "auto" (CUDA if available, else CPU), "cpu" or "cuda".
+        init, optim, densify, loss: see their classes.
+    """
+
+    region: str = "eyebrow"
+    iterations: int = 3000
+    gate: bool = True
+    gate_eps_mm: float = 3.0
+    holdout_every: int = 8
+    checkpoint_every: int = 500
+    seed: int = 0
+    device: str = "auto"
+    init: InitConfig = field(default_factory=InitConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    densify: DensifyConfig = field(default_factory=DensifyConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+
+
+def preset(region: str, **changes) -> GaussianStageConfig:
+    """Region presets: how far from the skin hair may be, and how many Gaussians to start with."""
+    init = {
+        "eyebrow": InitConfig(count=20000, max_distance_mm=2.0),
+        "eyelash": InitConfig(count=8000, max_distance_mm=10.0, min_distance_mm=0.2),
+        "mustache": InitConfig(count=30000, max_distance_mm=8.0),
+        "stubble": InitConfig(count=30000, max_distance_mm=2.0),
+        "beard": InitConfig(count=40000, max_distance_mm=20.0),
+    }
+    if region not in init:
+        raise ValueError(f"unknown region {region!r}; expected one of {', '.join(init)}")
+    return replace(GaussianStageConfig(region=region, init=init[region]), **changes)
