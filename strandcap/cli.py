@@ -270,6 +270,115 @@ def orient(
     _guard(run)
 
 
+@app.command()
+def gaussians(
+    capture: Annotated[Path, typer.Argument(help="Capture folder with mattes for the region.")],
+    out: Annotated[Path, typer.Option("--out", help="Run folder (gaussians.ply, stage1.json, checkpoint).")],
+    region: Annotated[str, typer.Option(help="eyelash, eyebrow, mustache, stubble or beard.")] = "eyebrow",
+    iterations: Annotated[
+        int | None, typer.Option(help="Optimisation steps (default: the preset's).")
+    ] = None,
+    gate: Annotated[bool, typer.Option(help="Depth gating (--no-gate: plain 3DGS, the ablation).")] = True,
+    device: Annotated[str, typer.Option(help="auto, cpu or cuda.")] = "auto",
+    seed: Annotated[int, typer.Option(help="Initialisation and view-order seed.")] = 0,
+    unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace a finished run in OUT.")] = False,
+):
+    """Stage I: depth-gated Gaussians for one region (resumes from OUT's checkpoint if there)."""
+    import dataclasses
+    import json
+
+    from strandcap.logging_utils import progress
+
+    def run():
+        import numpy as np
+
+        from strandcap.geometry import MeshQuery
+        from strandcap.io import CaptureOptions, load_capture, write_gaussians
+        from strandcap.io.atomic import write_text_atomic
+        from strandcap.stages.gaussians import (
+            evaluate_views,
+            pick_device,
+            prepare_views,
+            preset,
+            train_gaussians,
+        )
+        from strandcap.stages.orientation import load_orientations, orientation_map, save_orientations
+        from strandcap.stages.orientation.maps import OrientationMaps
+
+        try:
+            changes = {"gate": gate, "seed": seed, "device": device}
+            if iterations is not None:
+                changes["iterations"] = iterations
+            cfg = preset(region, **changes)
+            dev = pick_device(cfg.device)
+        except ValueError as exc:
+            raise StrandcapError(str(exc)) from None
+        if cfg.iterations < 1:
+            raise StrandcapError(f"--iterations must be at least 1, got {cfg.iterations}")
+        target = out / "gaussians.ply"
+        if target.exists() and not overwrite:
+            raise StrandcapError(f"{target}: already exists (pass --overwrite to replace it)")
+        cap = load_capture(capture, CaptureOptions(unit_mm=unit_mm, regions=(region,)))
+        out.mkdir(parents=True, exist_ok=True)
+        if overwrite and (out / "stage1.ckpt").exists() and target.exists():
+            (out / "stage1.ckpt").unlink()
+        q = MeshQuery(cap.mesh)
+        depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
+        (out / "orientation").mkdir(exist_ok=True)
+        ori = []
+        for v in progress(cap.views, desc="orientation maps", unit="view"):
+            path = out / "orientation" / f"{v.name}.npz"
+            if path.exists():
+                m = load_orientations(path)
+            else:
+                angle, conf, _ = orientation_map(v.image)
+                m = OrientationMaps(v.name, angle, conf)
+                save_orientations(m, path)
+            ori.append((m.angle, m.confidence))
+        try:
+            views = prepare_views(cap, region, ori, depth, dev)
+        except ValueError as exc:
+            raise StrandcapError(f"{capture}: {exc}") from None
+        with progress(total=cfg.iterations, desc=f"stage I {region}", unit="it", delay=0.0) as bar:
+
+            def tick(it, st):
+                if bar.n == 0 and it > 0:
+                    bar.update(it)  # resumed
+                bar.update(1)
+                if it % 10 == 0:
+                    bar.set_postfix(loss=f"{st['loss']:.4f}", psnr=f"{st['psnr']:.1f}", gaussians=st["count"])
+
+            try:
+                g, hist = train_gaussians(cap, views, cfg, depth, run_dir=out, on_iteration=tick)
+            except ValueError as exc:
+                raise StrandcapError(f"{capture}: {exc}") from None
+        held = [i for i in range(len(views)) if cfg.holdout_every and i % cfg.holdout_every == 0]
+        scores = evaluate_views(hist["params"], views, cfg, held)
+        write_gaussians(g, target)
+        record = {
+            "capture": str(capture),
+            "config": dataclasses.asdict(cfg),
+            "device": str(dev),
+            "gaussians": len(g),
+            "seconds": round(hist["seconds"], 2),
+            "final_loss": hist["loss"][-1] if hist["loss"] else None,
+            "heldout": scores,
+            "heldout_mean_iou": float(np.mean([r["iou"] for r in scores])) if scores else None,
+            "heldout_mean_psnr": float(np.mean([r["psnr"] for r in scores])) if scores else None,
+        }
+        write_text_atomic(out / "stage1.json", json.dumps(record, indent=1))
+        log.info(
+            "wrote %s: %d Gaussians in %.0f s; held-out IoU %s",
+            target,
+            len(g),
+            hist["seconds"],
+            f"{record['heldout_mean_iou']:.3f}" if scores else "n/a",
+        )
+
+    _guard(run)
+
+
 def _parse_vector(text: str, what: str):
     try:
         v = [float(x) for x in text.replace(",", " ").split()]

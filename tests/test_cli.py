@@ -17,7 +17,8 @@ def run(*args):
 
 
 @pytest.mark.parametrize(
-    "cmd", ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace", "orient"]
+    "cmd",
+    ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace", "orient", "gaussians"],
 )
 def test_every_subcommand_has_help(cmd):
     r = run(cmd, "--help")
@@ -130,3 +131,27 @@ def test_orient_writes_maps_and_previews_per_view(tmp_path):
     assert r.returncode == 1 and "already exist" in r.stderr
     r = run("orient", tmp_path / "missing")
     assert r.returncode == 1 and "missing" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_gaussians_runs_stage_one_and_resumes_from_its_checkpoint(tmp_path):
+    import json
+
+    from strandcap.io import read_gaussians
+
+    write_native_capture(tmp_path / "cap", n_views=4, size=(96, 72), hair=True)
+    run_dir = tmp_path / "run"
+    args = ("gaussians", tmp_path / "cap", "--region", "eyebrow", "--out", run_dir, "--iterations", "30")
+    r = run(*args)
+    assert r.returncode == 0, r.stderr
+    g = read_gaussians(run_dir / "gaussians.ply")
+    assert len(g) >= 100 and np.isfinite(g.means).all()
+    rec = json.loads((run_dir / "stage1.json").read_text())
+    assert rec["config"]["gate"] is True and rec["heldout"] and 0.0 <= rec["heldout_mean_iou"] <= 1.0
+    assert (run_dir / "stage1.ckpt").exists() is False or rec["config"]["checkpoint_every"] <= 30
+    r = run(*args)
+    assert r.returncode == 1 and "already exists" in r.stderr
+    r = run(
+        "gaussians", tmp_path / "cap", "--region", "beard", "--out", tmp_path / "run2", "--iterations", "5"
+    )
+    assert r.returncode == 1 and "beard" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "run2" / "gaussians.ply").exists()

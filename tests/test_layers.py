@@ -37,6 +37,13 @@ FORBIDDEN = {
         "pxr",
         "torch",
     ],
+    # the rasterizer serves stages I and IV; it never reaches up into them
+    "strandcap.render.rasterize": [
+        "strandcap.stages",
+        "strandcap.pipeline",
+        "strandcap.cli",
+        "strandcap.synth",
+    ],
 }
 
 

@@ -58,7 +58,8 @@ class DensifyConfig:
         split_scale_fraction: split (instead of clone) when the largest scale exceeds this
             fraction of the scene extent (3DGS: 0.01).
         prune_opacity: remove Gaussians whose opacity falls below this (3DGS: 0.005).
-        reset_every: reset opacities to ``reset_opacity`` this often (3DGS: 3000).
+        reset_every: reset opacities to ``reset_opacity`` this often (3DGS: 3000 of 30k
+            iterations; 1000 here for runs of a few thousand), never in the last 40% of a run.
         max_gaussians: never grow beyond this many.
     """
 
@@ -68,7 +69,7 @@ class DensifyConfig:
     grad_threshold: float = 2e-4
     split_scale_fraction: float = 0.01
     prune_opacity: float = 0.005
-    reset_every: int = 1500
+    reset_every: int = 1000
     reset_opacity: float = 0.01
     max_gaussians: int = 400_000
 

@@ -224,6 +224,7 @@ def train_gaussians(
     depth_maps: list[np.ndarray],
     run_dir: str | Path | None = None,
     on_iteration=None,
+    stop_after: int | None = None,
 ) -> tuple[GaussianSet, dict]:
     """Optimise Gaussians for ``cfg.region``; returns the Gaussians and a history dict.
 
@@ -231,6 +232,8 @@ def train_gaussians(
     out (not trained on). With ``run_dir``, a checkpoint ``run_dir/stage1.ckpt`` is written
     every ``checkpoint_every`` iterations and picked up again on the next call.
     ``on_iteration(it, stats)`` is called every iteration (stats: loss, psnr, count).
+    ``stop_after`` ends the run early after that many iterations (the schedule stays the one
+    of ``cfg.iterations``; a later call resumes from the checkpoint).
     """
     device = views[0].target.device
     rng = np.random.default_rng(cfg.seed)
@@ -238,6 +241,8 @@ def train_gaussians(
     if not train_idx:
         raise ValueError("every view is held out; lower holdout_every")
     ckpt = Path(run_dir) / "stage1.ckpt" if run_dir else None
+    if ckpt is not None:
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
     start = 0
     if ckpt is not None and ckpt.exists():
         state = torch.load(ckpt, map_location=device, weights_only=False)
@@ -276,7 +281,8 @@ def train_gaussians(
     history = {"loss": [], "psnr": [], "count": [], "seconds": 0.0}
     t0 = time.perf_counter()
     o = cfg.optim
-    for it in range(start, cfg.iterations):
+    end = cfg.iterations if stop_after is None else min(stop_after, cfg.iterations)
+    for it in range(start, end):
         frac = it / max(cfg.iterations - 1, 1)
         lr = extent * math.exp(math.log(o.means_lr) * (1 - frac) + math.log(o.means_lr_final) * frac)
         opt.param_groups[0]["lr"] = lr
@@ -310,13 +316,14 @@ def train_gaussians(
         opt.step()
         with torch.no_grad():
             params["quats"].data /= params["quats"].data.norm(dim=1, keepdim=True).clamp_min(1e-12)
-        if d.start <= it < d.stop and it % d.every == 0 and it > start:
+        if d.start <= it < d.stop and it % d.every == 0 and it > 0:
             gen = torch.Generator(device=device).manual_seed(cfg.seed + it)
             c, s, p = _densify(params, opt, grad_acc, grad_cnt, cfg, extent, gen)
             grad_acc = torch.zeros(len(params["means"]), device=device)
             grad_cnt = torch.zeros(len(params["means"]), device=device)
             log.debug("iteration %d: cloned %d, split %d, pruned %d -> %d", it, c, s, p, len(params["means"]))
-        if d.reset_every and it > 0 and it % d.reset_every == 0 and it < d.stop:
+        # no reset late in the run: opacities need time to recover before export
+        if d.reset_every and it > 0 and it % d.reset_every == 0 and it < min(d.stop, 0.6 * cfg.iterations):
             _reset_opacity(params, opt, d.reset_opacity)
         loss = float(terms["total"].detach())
         p_snr = psnr(rgb.detach(), view.target)

@@ -1,0 +1,152 @@
+"""Stage I (issue 5): depth-gated Gaussian optimisation on synthetic captures, with and without
+the gate (same seed, same iterations), then stages II+III on its output.
+
+    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard ...]
+
+Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
+whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
+Pictures of both runs go to docs/stage1/.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_mb, report  # noqa: E402
+
+from strandcap.eval import evaluate  # noqa: E402
+from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.stages.gaussians import evaluate_views, prepare_views, preset, train_gaussians  # noqa: E402
+from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
+from strandcap.stages.orientation import orientation_map  # noqa: E402
+from strandcap.stages.tracing import TracingConfig, trace_gaussians  # noqa: E402
+from strandcap.synth.capture import SynthConfig, synthesize  # noqa: E402
+from strandcap.synth.render import RenderConfig  # noqa: E402
+
+DOCS = Path(__file__).parent.parent / "docs" / "stage1"
+CASES = {
+    "eyebrow": dict(
+        synth=SynthConfig(groom="eyebrow", views=16, resolution=256, render=RenderConfig(spp=32)),
+        region="eyebrow",
+        iterations=2000,
+    ),
+    "beard": dict(
+        synth=SynthConfig(groom="beard", views=16, resolution=256, count=3000, render=RenderConfig(spp=32)),
+        region="beard",
+        iterations=1500,
+    ),
+}
+
+
+def picture(g, cap, q, name, title):
+    """Gaussian centres over the head seen from the side: green outside the skin, red inside."""
+    import cv2
+
+    from strandcap.core import Cameras
+    from strandcap.core.cameras import look_at
+    from strandcap.io.images import write_image
+    from strandcap.render.preview import render_preview
+
+    centre = g.means.mean(0)
+    w = h = 512
+    eye = centre + np.array([-260.0, 20.0, 120.0])
+    K = np.array([[3.0 * w, 0, w / 2], [0, 3.0 * w, h / 2], [0, 0, 1.0]])
+    cams = Cameras(look_at(eye, centre)[None], K[None], [w], [h])
+    img = render_preview(cams, 0, cap.mesh, query=q)
+    sd = q.closest(g.means).signed_distance
+    op = 1 / (1 + np.exp(-g.opacity_logits))
+    uv, z = cams.project(g.means, 0)
+    depth = q.depth_map(cams, 0)
+    img = np.ascontiguousarray(img.copy())
+    for (u, v), s, o, zz in zip(uv, sd, op, z, strict=True):
+        if not np.isfinite(u) or not (0 <= u < w and 0 <= v < h) or o < 0.02:
+            continue
+        col = (0.9, 0.1, 0.1) if s < 0 else (0.1, 0.6, 0.1)
+        a = min(1.0, 2 * o) * (0.35 if zz > depth[int(v), int(u)] else 1.0)  # faint where the head hides it
+        img[int(v), int(u)] = (1 - a) * img[int(v), int(u)] + a * np.array(col)
+    img8 = (np.clip(img, 0, 1) * 255).astype(np.uint8)
+    cv2.putText(img8, title, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    DOCS.mkdir(parents=True, exist_ok=True)
+    write_image(DOCS / name, img8.astype(np.float32) / 255)
+
+
+def run_case(name, spec):
+    torch.set_num_threads(2)
+    t = time.perf_counter()
+    sc = synthesize(spec["synth"])
+    cap = sc.capture
+    q = MeshQuery(cap.mesh)
+    depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
+    ori = [orientation_map(v.image)[:2] for v in cap.views]
+    prep = time.perf_counter() - t
+    rows = []
+    for gate in (True, False):
+        cfg = preset(spec["region"], iterations=spec["iterations"], gate=gate)
+        views = prepare_views(cap, cfg.region, ori, depth, torch.device("cpu"))
+        g, hist = train_gaussians(cap, views, cfg, depth)
+        held = [i for i in range(len(views)) if i % cfg.holdout_every == 0]
+        ev = evaluate_views(hist["params"], views, cfg, held)
+        sd = q.closest(g.means).signed_distance
+        op = 1 / (1 + np.exp(-g.opacity_logits))
+        inside = float(op[sd < 0].sum() / op.sum())
+        deep = float(op[sd < -cfg.gate_eps_mm].sum() / op.sum())
+        tag = "gated" if gate else "ungated"
+        picture(
+            g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
+        )
+        t2 = time.perf_counter()
+        strands = ground(
+            trace_gaussians(g, cap.mesh, TracingConfig(region=spec["region"]), q),
+            cap.mesh,
+            cap.gravity,
+            GroundingConfig(region=spec["region"]),
+            q,
+        )
+        sev = evaluate(strands, sc.strands, region=spec["region"])
+        rows.append(
+            {
+                "benchmark": f"{name} {tag}: {len(cap.views)} views at {cap.views[0].width} px, "
+                f"{cfg.iterations} iterations -> {len(g)} Gaussians",
+                "value": f"held-out IoU {np.mean([r['iou'] for r in ev]):.3f}, "
+                f"PSNR {np.mean([r['psnr'] for r in ev]):.1f} dB; "
+                f"opacity inside the skin {100 * inside:.2f}% (deeper than eps {100 * deep:.2f}%); stage I "
+                f"{hist['seconds']:.0f} s (+{prep:.0f} s synth/orientation/depth); stages II+III "
+                f"{time.perf_counter() - t2:.0f} s -> {strands.n_strands} strands "
+                f"(GT {sc.strands.n_strands}): F1, SC "
+                + " / ".join(f"{x.f1:.3f}, {x.sc:.3f}" for x in sev.scores),
+                "goal": "IoU >= 0.9; gated inside share >= 5x smaller; < 600 s" if gate else "",
+                "inside": inside,
+                "seconds": hist["seconds"],
+                "iou": float(np.mean([r["iou"] for r in ev])),
+            }
+        )
+    ratio = rows[1]["inside"] / max(rows[0]["inside"], 1e-9)
+    rows[0]["ok"] = rows[0]["iou"] >= 0.9 and ratio >= 5 and rows[0]["seconds"] < 600
+    rows.append(
+        {
+            "benchmark": f"{name}: ungated / gated opacity inside the skin",
+            "value": f"{ratio:.1f}x",
+            "goal": ">= 5x",
+            "ok": ratio >= 5,
+        }
+    )
+    return rows
+
+
+def main():
+    names = sys.argv[1:] or list(CASES)
+    rows = []
+    for n in names:
+        rows += run_case(n, CASES[n])
+    rows.append({"benchmark": "peak RSS", "value": f"{peak_rss_mb():.0f} MB"})
+    report("bench_stage1_" + "_".join(names), rows)
+
+
+if __name__ == "__main__":
+    main()
