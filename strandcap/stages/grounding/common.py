@@ -275,6 +275,21 @@ def _join(s: Strands, head: np.ndarray, tail: np.ndarray) -> Strands:
     return Strands(s.points[src], offsets, **kw)
 
 
+def _reconnect_and_split(s: Strands, cfg: CompletionConfig, direction_mm: float):
+    """Shared start of completion: ``(result, None, None)`` when nothing is left to grow,
+    else ``(None, trusted strands, flying strands)`` after reconnection."""
+    if not cfg.enabled or s.grounded.all():
+        return (s, 0), None, None
+    s = reconnect_flying(s, cfg, direction_mm)
+    flying = ~s.grounded
+    if not flying.any():
+        return (s, 0), None, None
+    trusted, fly = s[~flying], s[flying]
+    if trusted.n_strands == 0:
+        return (trusted, fly.n_strands), None, None
+    return None, trusted, fly
+
+
 def complete_flying(
     s: Strands,
     mesh: HeadMesh,
@@ -294,16 +309,9 @@ def complete_flying(
     first in the result, then the completed ones.
     """
     cfg = cfg or CompletionConfig()
-    if not cfg.enabled or s.grounded.all():
-        return s, 0
-    s = reconnect_flying(s, cfg, direction_mm)
-    flying = ~s.grounded
-    if not flying.any():
-        return s, 0
-    trusted = s[~flying]
-    fly = s[flying]
-    if trusted.n_strands == 0:
-        return trusted, fly.n_strands
+    done, trusted, fly = _reconnect_and_split(s, cfg, direction_mm)
+    if done is not None:
+        return done
     tp = trusted.points.astype(np.float64)
     tt = trusted.tangents().astype(np.float64)
     t_strand = polyline.strand_index(trusted.offsets)
@@ -363,6 +371,7 @@ def complete_flying(
     n_new = np.zeros(len(p0), np.int64)
     n_new[done] = first[done] + 1
     c_idx = np.flatnonzero(done)
+    n_flying = fly.n_strands
     fly = fly[c_idx]
     n_new = n_new[c_idx]
     path_start = np.cumsum(n_path) - n_path
@@ -374,7 +383,7 @@ def complete_flying(
     face = f_hit[win]
     bary = b_hit[win]
     out = _set_roots(out, np.ones(out.n_strands, bool), face, bary, mesh)
-    return Strands.concatenate([trusted, out]), int(flying.sum() - done.sum())
+    return Strands.concatenate([trusted, out]), int(n_flying - done.sum())
 
 
 def complete_flying_reference(
@@ -387,16 +396,9 @@ def complete_flying_reference(
     """Plain per-strand, per-step version of :func:`complete_flying`'s growing (for tests;
     reconnection runs first, as there)."""
     cfg = cfg or CompletionConfig()
-    if not cfg.enabled or s.grounded.all():
-        return s, 0
-    s = reconnect_flying(s, cfg, direction_mm)
-    flying = ~s.grounded
-    if not flying.any():
-        return s, 0
-    trusted = s[~flying]
-    fly = s[flying]
-    if trusted.n_strands == 0:
-        return trusted, fly.n_strands
+    done, trusted, fly = _reconnect_and_split(s, cfg, direction_mm)
+    if done is not None:
+        return done
     tp = trusted.points.astype(np.float64)
     tt = trusted.tangents().astype(np.float64)
     d0_all = leaving_directions(fly, direction_mm)[0]
