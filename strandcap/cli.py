@@ -379,6 +379,150 @@ def gaussians(
     _guard(run)
 
 
+def _stage_progress(iterations: int):
+    """A progress callback for :func:`strandcap.pipeline.reconstruct`: a bar per stage with its
+    own figures (views for stage 0; loss, PSNR and Gaussian count for stage I)."""
+    from strandcap.logging_utils import progress
+
+    bars = {}
+
+    def cb(stage, info):
+        if stage == "orientation":
+            if stage not in bars:
+                bars[stage] = progress(desc="stage 0 orientation", unit="view")
+            bars[stage].update(1)
+        elif stage == "gaussians":
+            it, st = info
+            if "orientation" in bars:
+                bars.pop("orientation").close()
+            bar = bars.get(stage)
+            if bar is None:
+                bar = bars[stage] = progress(total=iterations, desc="stage I gaussians", unit="it", delay=0.0)
+                bar.update(it)
+            bar.update(1)
+            if it % 10 == 0:
+                bar.set_postfix(loss=f"{st['loss']:.4f}", psnr=f"{st['psnr']:.1f}", gaussians=st["count"])
+
+    def close():
+        for b in bars.values():
+            b.close()
+
+    return cb, close
+
+
+def _reconstruct_config(region, iterations, gate, device, seed):
+    from strandcap.pipeline import ReconstructConfig
+    from strandcap.stages.gaussians import preset
+
+    changes = {"gate": gate, "device": device, "seed": seed}
+    if iterations is not None:
+        if iterations < 1:
+            raise StrandcapError(f"--iterations must be at least 1, got {iterations}")
+        changes["iterations"] = iterations
+    try:
+        return ReconstructConfig(region=region, gaussians=preset(region, **changes))
+    except ValueError as exc:
+        raise StrandcapError(str(exc)) from None
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    for stage, rec in summary["stages"].items():
+        extra = ", ".join(f"{k} {v}" for k, v in rec.items() if k not in ("seconds", "peak_rss_mb", "steps"))
+        typer.echo(f"  {stage:<12} {rec['seconds']:8.1f} s  peak {rec['peak_rss_mb'] / 1024:.2f} GB  {extra}")
+    names = ("strands.usdc", "strands.hair", "strands.npz", "gaussians.ply", "summary.json")
+    typer.echo("outputs: " + ", ".join(str(out / n) for n in names))
+
+
+@app.command()
+def reconstruct(
+    capture: Annotated[Path, typer.Argument(help="Capture folder.")],
+    out: Annotated[Path, typer.Option("--out", help="Run folder (created; rerunning resumes).")],
+    region: Annotated[
+        str, typer.Option(help="eyelash, eyebrow, mustache, stubble, beard, or all.")
+    ] = "eyebrow",
+    iterations: Annotated[int | None, typer.Option(help="Stage I steps (default: the preset's).")] = None,
+    gate: Annotated[bool, typer.Option(help="Depth gating in stage I (--no-gate: the ablation).")] = True,
+    device: Annotated[str, typer.Option(help="auto, cpu or cuda.")] = "auto",
+    seed: Annotated[int, typer.Option(help="Stage I seed.")] = 0,
+    unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
+):
+    """Stages 0 -> I -> II -> III into OUT: strands.usdc/.hair/.npz, gaussians.ply, summary.json.
+    Rerunning the same command skips finished stages and resumes stage I from its checkpoint."""
+
+    def run():
+        from strandcap.io import CaptureOptions, load_capture
+        from strandcap.pipeline import reconstruct as run_reconstruct
+
+        regions = [region]
+        if region == "all":
+            regions = list(load_capture(capture, CaptureOptions(unit_mm=unit_mm)).regions)
+            if not regions:
+                raise StrandcapError(f"{capture}: has no mattes for any hair region")
+        for r in regions:
+            cfg = _reconstruct_config(r, iterations, gate, device, seed)
+            target = out if len(regions) == 1 else out / r
+            cb, close = _stage_progress(cfg.gaussians.iterations)
+            try:
+                summary = run_reconstruct(capture, target, cfg, unit_mm=unit_mm, progress=cb)
+            finally:
+                close()
+            typer.echo(f"{r}: reconstructed into {target}")
+            _print_summary(summary, target)
+
+    _guard(run)
+
+
+@app.command()
+def demo(
+    region: Annotated[str, typer.Option(help="eyebrow (default) or beard (a beard patch).")] = "eyebrow",
+    out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
+    views: Annotated[int, typer.Option(help="Synthetic cameras.")] = 16,
+    res: Annotated[int, typer.Option(help="Image size in pixels.")] = 256,
+    iterations: Annotated[int | None, typer.Option(help="Stage I steps (default: the preset's).")] = None,
+    seed: Annotated[int, typer.Option(help="Groom, rig and stage I seed.")] = 0,
+):
+    """Synthesize a small capture, reconstruct it, score it against the ground truth."""
+    import json
+
+    def run():
+        from strandcap.eval import evaluate, format_table
+        from strandcap.io import read_strands
+        from strandcap.io.atomic import write_text_atomic
+        from strandcap.pipeline import reconstruct as run_reconstruct
+        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.render import RenderConfig
+
+        if region not in ("eyebrow", "beard"):
+            raise StrandcapError(f"unknown demo region {region!r}; use eyebrow or beard")
+        folder = out or Path(f"strandcap-demo-{region}")
+        cap_dir = folder / "capture"
+        t0 = time.perf_counter()
+        if not (cap_dir / "gt_strands.npz").exists():
+            count = 3000 if region == "beard" else None
+            sc_cfg = SynthConfig(
+                groom=region, views=views, resolution=res, seed=seed, count=count, render=RenderConfig(spp=32)
+            )
+            typer.echo(f"synthesizing a {views}-view {res}x{res} {region} capture into {cap_dir} ...")
+            write_synth_capture(synthesize(sc_cfg), cap_dir, overwrite=True)
+        cfg = _reconstruct_config(region, iterations, True, "auto", seed)
+        cb, close = _stage_progress(cfg.gaussians.iterations)
+        try:
+            summary = run_reconstruct(cap_dir, folder / "run", cfg, progress=cb)
+        finally:
+            close()
+        ev = evaluate(
+            read_strands(folder / "run" / "strands.npz"),
+            read_strands(cap_dir / "gt_strands.npz"),
+            region=region,
+        )
+        write_text_atomic(folder / "run" / "metrics.json", json.dumps(ev.to_dict(), indent=1))
+        typer.echo(format_table(ev, f"{region} demo: reconstructed vs ground truth"))
+        _print_summary(summary, folder / "run")
+        typer.echo(f"total {time.perf_counter() - t0:.0f} s")
+
+    _guard(run)
+
+
 def _parse_vector(text: str, what: str):
     try:
         v = [float(x) for x in text.replace(",", " ").split()]

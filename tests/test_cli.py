@@ -18,7 +18,20 @@ def run(*args):
 
 @pytest.mark.parametrize(
     "cmd",
-    ["convert", "info", "formats", "validate", "version", "synth", "eval", "trace", "orient", "gaussians"],
+    [
+        "convert",
+        "info",
+        "formats",
+        "validate",
+        "version",
+        "synth",
+        "eval",
+        "trace",
+        "orient",
+        "gaussians",
+        "reconstruct",
+        "demo",
+    ],
 )
 def test_every_subcommand_has_help(cmd):
     r = run(cmd, "--help")
@@ -155,3 +168,34 @@ def test_gaussians_runs_stage_one_and_resumes_from_its_checkpoint(tmp_path):
     )
     assert r.returncode == 1 and "beard" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "run2" / "gaussians.ply").exists()
+
+
+def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
+    import json
+
+    write_native_capture(tmp_path / "cap", n_views=4, size=(96, 72), hair=True)
+    out = tmp_path / "run"
+    args = ("reconstruct", tmp_path / "cap", "--region", "eyebrow", "--out", out, "--iterations", "30")
+    r = run(*args)
+    assert r.returncode == 0, r.stderr
+    for name in (
+        "strands.usdc",
+        "strands.hair",
+        "strands.npz",
+        "gaussians.ply",
+        "summary.json",
+        "config.json",
+        "run.log",
+        "state.json",
+    ):
+        assert (out / name).exists(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["stages"]) == ["orientation", "gaussians", "strands"]
+    assert all(rec["seconds"] >= 0 and rec["peak_rss_mb"] > 0 for rec in summary["stages"].values())
+    before = (out / "strands.npz").stat().st_mtime_ns
+    r = run(*args)
+    assert r.returncode == 0, r.stderr
+    assert (out / "strands.npz").stat().st_mtime_ns == before  # nothing redone
+    r = run("reconstruct", tmp_path / "cap", "--region", "beard", "--out", tmp_path / "run2")
+    assert r.returncode == 1 and "beard" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "run2").exists()

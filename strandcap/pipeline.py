@@ -1,0 +1,235 @@
+"""End to end: capture folder -> grounded groom (stages 0, I, II, III), resumable.
+
+:func:`reconstruct` runs the stages in order into a run folder. Every stage writes its outputs
+atomically and records itself in ``RUN/state.json`` with a fingerprint of its configuration;
+a rerun skips the stages already done with the same configuration, and stage I continues from
+its last checkpoint. ``RUN/config.json`` holds the resolved configuration, ``RUN/summary.json``
+the timings, peak memory and counts per stage, ``RUN/run.log`` the log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import resource
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from strandcap.core.errors import StrandcapError
+from strandcap.stages.gaussians import GaussianStageConfig, preset
+from strandcap.stages.grounding import GroundingConfig
+from strandcap.stages.orientation import OrientationConfig
+from strandcap.stages.tracing import TracingConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ReconstructConfig:
+    """A whole reconstruction of one region.
+
+    Attributes:
+        region: eyelash, eyebrow, mustache, stubble or beard.
+        orientation: stage 0 Gabor bank.
+        gaussians: stage I (defaults to the region preset).
+        tracing: stage II (region preset for tracing).
+        grounding: stage III (region given).
+    """
+
+    region: str = "eyebrow"
+    orientation: OrientationConfig = field(default_factory=OrientationConfig)
+    gaussians: GaussianStageConfig | None = None
+    tracing: TracingConfig | None = None
+    grounding: GroundingConfig | None = None
+
+    def resolved(self) -> ReconstructConfig:
+        return dataclasses.replace(
+            self,
+            gaussians=self.gaussians or preset(self.region),
+            tracing=self.tracing or TracingConfig(region=self.region),
+            grounding=self.grounding or GroundingConfig(region=self.region),
+        )
+
+
+def _fingerprint(obj) -> str:
+    return hashlib.sha256(
+        json.dumps(dataclasses.asdict(obj), sort_keys=True, default=str).encode()
+    ).hexdigest()[:16]
+
+
+class _Run:
+    """Bookkeeping of a run folder: state, summary, atomic JSON."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.state_path = out / "state.json"
+        self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else {}
+        self.summary = {"stages": {}}
+
+    def done(self, stage: str, fingerprint: str, outputs: list[str]) -> bool:
+        rec = self.state.get(stage)
+        return bool(
+            rec and rec["fingerprint"] == fingerprint and all((self.out / o).exists() for o in outputs)
+        )
+
+    def save(self) -> None:
+        from strandcap.io.atomic import write_text_atomic
+
+        write_text_atomic(self.state_path, json.dumps(self.state, indent=1))
+
+    def finish(self, stage: str, fingerprint: str, seconds: float, **figures) -> None:
+        self.state[stage] = {"fingerprint": fingerprint}
+        self.save()
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        self.summary["stages"][stage] = {"seconds": round(seconds, 2), "peak_rss_mb": round(peak), **figures}
+
+    def write_summary(self) -> None:
+        from strandcap.io.atomic import write_text_atomic
+
+        write_text_atomic(self.out / "summary.json", json.dumps(self.summary, indent=1, default=str))
+
+
+def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progress=None) -> dict:
+    """Reconstruct ``cfg.region`` of the capture at ``capture_path`` into the folder ``out``.
+
+    Returns the summary (also in ``out/summary.json``). Bad input raises StrandcapError (or
+    CaptureError with every problem) before any output is written.
+    """
+    import torch
+
+    from strandcap.geometry import MeshQuery
+    from strandcap.io import CaptureOptions, load_capture, read_gaussians, write_gaussians, write_strands
+    from strandcap.io.atomic import write_text_atomic
+    from strandcap.stages.gaussians import evaluate_views, pick_device, prepare_views, train_gaussians
+    from strandcap.stages.grounding import ground
+    from strandcap.stages.orientation import load_orientations, orientation_map, save_orientations
+    from strandcap.stages.orientation.maps import OrientationMaps
+    from strandcap.stages.tracing import trace_gaussians
+
+    cfg = cfg.resolved()
+    out = Path(out)
+    cap = load_capture(capture_path, CaptureOptions(unit_mm=unit_mm, regions=(cfg.region,)))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise StrandcapError(f"{out}: cannot write the run folder ({exc.strerror or exc})") from None
+    handler = logging.FileHandler(out / "run.log", encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logging.getLogger("strandcap").addHandler(handler)
+    try:
+        write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
+        run = _Run(out)
+        q = MeshQuery(cap.mesh)
+        depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
+
+        # stage 0: orientation maps
+        t = time.perf_counter()
+        fp0 = _fingerprint(cfg.orientation)
+        names = [f"orientation/{v.name}.npz" for v in cap.views]
+        (out / "orientation").mkdir(exist_ok=True)
+        ori = []
+        for v, name in zip(cap.views, names, strict=True):
+            path = out / name
+            if run.done("orientation", fp0, names) or (
+                path.exists() and run.state.get("orientation_partial") == fp0
+            ):
+                m = load_orientations(path)
+            else:
+                angle, conf, _ = orientation_map(v.image, cfg.orientation)
+                m = OrientationMaps(v.name, angle, conf)
+                save_orientations(m, path)
+            ori.append((m.angle, m.confidence))
+            if progress:
+                progress("orientation", v.name)
+        run.finish("orientation", fp0, time.perf_counter() - t, views=len(names))
+
+        # stage I: depth-gated Gaussians (resumes from its checkpoint)
+        t = time.perf_counter()
+        g_cfg = cfg.gaussians
+        fp1 = _fingerprint(g_cfg) + fp0
+        if run.done("gaussians", fp1, ["gaussians.ply"]):
+            g = read_gaussians(out / "gaussians.ply")
+            log.info("stage I already done: %d Gaussians", len(g))
+            figures = run.state.get("gaussians_figures", {})
+        else:
+            if (
+                run.state.get("gaussians", {}).get("fingerprint") not in (None, fp1)
+                and (out / "stage1.ckpt").exists()
+            ):
+                (out / "stage1.ckpt").unlink()  # a checkpoint of another configuration
+            dev = pick_device(g_cfg.device)
+            try:
+                views = prepare_views(cap, cfg.region, ori, depth, dev)
+                g, hist = train_gaussians(
+                    cap,
+                    views,
+                    g_cfg,
+                    depth,
+                    run_dir=out,
+                    on_iteration=(lambda it, st: progress("gaussians", (it, st))) if progress else None,
+                )
+            except ValueError as exc:
+                raise StrandcapError(f"{capture_path}: {exc}") from None
+            held = [i for i in range(len(views)) if g_cfg.holdout_every and i % g_cfg.holdout_every == 0]
+            scores = evaluate_views(hist["params"], views, g_cfg, held)
+            write_gaussians(g, out / "gaussians.ply")
+            figures = {
+                "gaussians": len(g),
+                "heldout_iou": float(np.mean([r["iou"] for r in scores])) if scores else None,
+                "heldout_psnr": float(np.mean([r["psnr"] for r in scores])) if scores else None,
+                "device": str(dev),
+            }
+            run.state["gaussians_figures"] = figures
+            del hist, views
+            if torch.cuda.is_available():
+                torch.cuda.empty_cache()
+        run.finish("gaussians", fp1, time.perf_counter() - t, **figures)
+
+        # stages II + III
+        t = time.perf_counter()
+        fp2 = _fingerprint(cfg.tracing) + _fingerprint(cfg.grounding) + fp1
+        outputs = ["strands.npz", "strands.usdc", "strands.hair"]
+        if run.done("strands", fp2, outputs):
+            from strandcap.io import read_strands
+
+            s = read_strands(out / "strands.npz")
+            steps = run.state.get("strands_steps", {})
+        else:
+            steps = {}
+            s = trace_gaussians(
+                g, cap.mesh, cfg.tracing, q, on_step=lambda n, sec, _: steps.__setitem__(n, sec)
+            )
+            t3 = time.perf_counter()
+            s = ground(s, cap.mesh, cap.gravity, cfg.grounding, q)
+            steps["ground"] = time.perf_counter() - t3
+            if s.n_strands == 0:
+                raise StrandcapError(
+                    f"{capture_path}: no strands could be traced from the {cfg.region} Gaussians"
+                )
+            write_strands(s, out / "strands.npz")
+            write_strands(s, out / "strands.usdc", mesh=cap.mesh)
+            write_strands(s, out / "strands.hair")
+            run.state["strands_steps"] = {k: round(v, 3) for k, v in steps.items()}
+        run.finish(
+            "strands",
+            fp2,
+            time.perf_counter() - t,
+            strands=s.n_strands,
+            grounded=int(s.grounded.sum()),
+            steps=steps,
+        )
+        run.summary["region"] = cfg.region
+        run.summary["capture"] = str(capture_path)
+        run.write_summary()
+        return run.summary
+    finally:
+        logging.getLogger("strandcap").removeHandler(handler)
+        handler.close()
