@@ -410,11 +410,13 @@ def _stage_progress(iterations: int):
     return cb, close
 
 
-def _reconstruct_config(region, iterations, gate, device, seed):
+def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every=None):
     from strandcap.pipeline import ReconstructConfig
     from strandcap.stages.gaussians import preset
 
     changes = {"gate": gate, "device": device, "seed": seed}
+    if checkpoint_every is not None:
+        changes["checkpoint_every"] = max(int(checkpoint_every), 1)
     if iterations is not None:
         if iterations < 1:
             raise StrandcapError(f"--iterations must be at least 1, got {iterations}")
@@ -444,6 +446,9 @@ def reconstruct(
     gate: Annotated[bool, typer.Option(help="Depth gating in stage I (--no-gate: the ablation).")] = True,
     device: Annotated[str, typer.Option(help="auto, cpu or cuda.")] = "auto",
     seed: Annotated[int, typer.Option(help="Stage I seed.")] = 0,
+    checkpoint_every: Annotated[
+        int | None, typer.Option(help="Stage I checkpoint interval (iterations).")
+    ] = None,
     unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
 ):
     """Stages 0 -> I -> II -> III into OUT: strands.usdc/.hair/.npz, gaussians.ply, summary.json.
@@ -459,7 +464,7 @@ def reconstruct(
             if not regions:
                 raise StrandcapError(f"{capture}: has no mattes for any hair region")
         for r in regions:
-            cfg = _reconstruct_config(r, iterations, gate, device, seed)
+            cfg = _reconstruct_config(r, iterations, gate, device, seed, checkpoint_every)
             target = out if len(regions) == 1 else out / r
             cb, close = _stage_progress(cfg.gaussians.iterations)
             try:

@@ -121,6 +121,8 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         probe.unlink()
     except OSError as exc:
         raise StrandcapError(f"{out}: cannot write the run folder ({exc.strerror or exc})") from None
+    for stale in list(out.glob(".*.tmp*")) + list((out / "orientation").glob(".*.tmp*")):
+        stale.unlink()  # the temp file of a write a killed run never finished
     handler = logging.FileHandler(out / "run.log", encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     logging.getLogger("strandcap").addHandler(handler)

@@ -199,3 +199,59 @@ def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
     r = run("reconstruct", tmp_path / "cap", "--region", "beard", "--out", tmp_path / "run2")
     assert r.returncode == 1 and "beard" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "run2").exists()
+
+
+def test_a_run_killed_in_stage_one_resumes_and_leaves_nothing_partial(tmp_path):
+    import json
+    import os
+    import signal
+    import time
+
+    from strandcap.io import read_gaussians
+
+    write_native_capture(tmp_path / "cap", n_views=4, size=(96, 72), hair=True)
+    out = tmp_path / "run"
+    args = [
+        sys.executable,
+        "-m",
+        "strandcap.cli",
+        "reconstruct",
+        str(tmp_path / "cap"),
+        "--out",
+        str(out),
+        "--iterations",
+        "3000",
+        "--checkpoint-every",
+        "25",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while not (out / "stage1.ckpt").exists() and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        assert (out / "stage1.ckpt").exists(), "no checkpoint appeared"
+        time.sleep(1.0)
+        os.kill(proc.pid, signal.SIGKILL)  # in the middle of stage I
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / "gaussians.ply").exists()
+    done_before = torch_iteration(out / "stage1.ckpt")
+    assert 0 < done_before < 1500
+    # the same command again finishes the run (a shorter schedule would be another config)
+    r = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert not list(out.glob(".*.tmp*")) and not list((out / "orientation").glob(".*.tmp*"))
+    for name in ("strands.npz", "strands.usdc", "strands.hair"):
+        assert read_strands(out / name).n_strands > 0
+    assert len(read_gaussians(out / "gaussians.ply")) > 0
+    for name in ("summary.json", "state.json", "config.json"):
+        json.loads((out / name).read_text())
+    assert "resuming stage I from iteration" in (out / "run.log").read_text()
+
+
+def torch_iteration(path):
+    import torch
+
+    return int(torch.load(path, map_location="cpu", weights_only=False)["iteration"])
