@@ -508,6 +508,10 @@ def demo(
                 groom=region, views=views, resolution=res, seed=seed, count=count, render=RenderConfig(spp=32)
             )
             typer.echo(f"synthesizing a {views}-view {res}x{res} {region} capture into {cap_dir} ...")
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise StrandcapError(f"{folder}: cannot create it ({exc.strerror or exc})") from None
             write_synth_capture(synthesize(sc_cfg), cap_dir, overwrite=True)
         cfg = _reconstruct_config(region, iterations, True, "auto", seed)
         cb, close = _stage_progress(cfg.gaussians.iterations)
