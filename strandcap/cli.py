@@ -598,6 +598,8 @@ def trace_cmd(
         else:
             head = registry.read_mesh(mesh, unit_mm=unit_mm)
         g_vec = g_vec or (0.0, -1.0, 0.0)
+        if region == "auto" and (head.face_regions is None or not head.region_names):
+            raise StrandcapError(f"{mesh}: --region auto needs a head mesh with region labels")
         rfmt = registry.format_for(gaussians, "gaussians", "read")
         g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm))
         if len(g) == 0:
