@@ -296,6 +296,7 @@ def gaussians(
         from strandcap.geometry import MeshQuery
         from strandcap.io import CaptureOptions, load_capture, write_gaussians
         from strandcap.io.atomic import write_text_atomic
+        from strandcap.pipeline import orientation_stage
         from strandcap.stages.gaussians import (
             evaluate_views,
             pick_device,
@@ -303,8 +304,7 @@ def gaussians(
             preset,
             train_gaussians,
         )
-        from strandcap.stages.orientation import load_orientations, orientation_map, save_orientations
-        from strandcap.stages.orientation.maps import OrientationMaps
+        from strandcap.stages.orientation import OrientationConfig
 
         try:
             changes = {"gate": gate, "seed": seed, "device": device}
@@ -325,17 +325,10 @@ def gaussians(
             (out / "stage1.ckpt").unlink()
         q = MeshQuery(cap.mesh)
         depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
-        (out / "orientation").mkdir(exist_ok=True)
-        ori = []
-        for v in progress(cap.views, desc="orientation maps", unit="view"):
-            path = out / "orientation" / f"{v.name}.npz"
-            if path.exists():
-                m = load_orientations(path)
-            else:
-                angle, conf, _ = orientation_map(v.image)
-                m = OrientationMaps(v.name, angle, conf)
-                save_orientations(m, path)
-            ori.append((m.angle, m.confidence))
+        with progress(total=len(cap.views), desc="orientation maps", unit="view") as bar:
+            ori = orientation_stage(
+                cap, out / "orientation", OrientationConfig(), True, lambda _: bar.update(1)
+            )
         try:
             views = prepare_views(cap, region, ori, depth, dev)
         except ValueError as exc:

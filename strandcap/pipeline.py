@@ -94,6 +94,28 @@ class _Run:
         write_text_atomic(self.out / "summary.json", json.dumps(self.summary, indent=1, default=str))
 
 
+def orientation_stage(capture, folder: Path, cfg: OrientationConfig, reuse: bool, progress=None):
+    """Stage 0 for every view: ``[(angle, confidence), ...]``, written to ``folder/<view>.npz``
+    (atomically); with ``reuse``, maps already in ``folder`` are read instead of recomputed."""
+    from strandcap.stages.orientation import load_orientations, orientation_map, save_orientations
+    from strandcap.stages.orientation.maps import OrientationMaps
+
+    folder.mkdir(parents=True, exist_ok=True)
+    maps = []
+    for v in capture.views:
+        path = folder / f"{v.name}.npz"
+        if reuse and path.exists():
+            m = load_orientations(path)
+        else:
+            angle, conf, _ = orientation_map(v.image, cfg)
+            m = OrientationMaps(v.name, angle, conf)
+            save_orientations(m, path)
+        maps.append((m.angle, m.confidence))
+        if progress:
+            progress(v.name)
+    return maps
+
+
 def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progress=None) -> dict:
     """Reconstruct ``cfg.region`` of the capture at ``capture_path`` into the folder ``out``.
 
@@ -107,8 +129,6 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     from strandcap.io.atomic import write_text_atomic
     from strandcap.stages.gaussians import evaluate_views, pick_device, prepare_views, train_gaussians
     from strandcap.stages.grounding import ground
-    from strandcap.stages.orientation import load_orientations, orientation_map, save_orientations
-    from strandcap.stages.orientation.maps import OrientationMaps
     from strandcap.stages.tracing import trace_gaussians
 
     cfg = cfg.resolved()
@@ -136,21 +156,17 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         t = time.perf_counter()
         fp0 = _fingerprint(cfg.orientation)
         names = [f"orientation/{v.name}.npz" for v in cap.views]
-        (out / "orientation").mkdir(exist_ok=True)
-        ori = []
-        for v, name in zip(cap.views, names, strict=True):
-            path = out / name
-            if run.done("orientation", fp0, names) or (
-                path.exists() and run.state.get("orientation_partial") == fp0
-            ):
-                m = load_orientations(path)
-            else:
-                angle, conf, _ = orientation_map(v.image, cfg.orientation)
-                m = OrientationMaps(v.name, angle, conf)
-                save_orientations(m, path)
-            ori.append((m.angle, m.confidence))
-            if progress:
-                progress("orientation", v.name)
+        # maps of an interrupted stage 0 with the same configuration are kept (atomic files)
+        reuse = run.state.get("orientation_started") == fp0
+        run.state["orientation_started"] = fp0
+        run.save()
+        ori = orientation_stage(
+            cap,
+            out / "orientation",
+            cfg.orientation,
+            reuse,
+            (lambda name: progress("orientation", name)) if progress else None,
+        )
         run.finish("orientation", fp0, time.perf_counter() - t, views=len(names))
 
         # stage I: depth-gated Gaussians (resumes from its checkpoint)

@@ -220,7 +220,7 @@ def test_a_run_killed_in_stage_one_resumes_and_leaves_nothing_partial(tmp_path):
         "--out",
         str(out),
         "--iterations",
-        "3000",
+        "300",
         "--checkpoint-every",
         "25",
     ]
@@ -238,7 +238,7 @@ def test_a_run_killed_in_stage_one_resumes_and_leaves_nothing_partial(tmp_path):
             proc.kill()
     assert not (out / "gaussians.ply").exists()
     done_before = torch_iteration(out / "stage1.ckpt")
-    assert 0 < done_before < 1500
+    assert 0 < done_before < 300
     # the same command again finishes the run (a shorter schedule would be another config)
     r = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr

@@ -182,7 +182,10 @@ def _read(path: Path, opts: CaptureOptions, report: _Report) -> Capture | None:
     # images and mattes
     views = _read_views(records, regions, root, report)
 
-    cams = _cameras(records, unit_mm or 1.0, report)
+    cam_file = {"native": meta_path, "nerf": path if path.is_file() else root / "transforms.json"}.get(
+        kind, root
+    )
+    cams = _cameras(records, unit_mm or 1.0, report, cam_file)
     if unit_mm is None or g is None or views is None or cams is None:
         return None
     if mesh is not None:
@@ -373,7 +376,8 @@ def _default_matte(root: Path, region: str, r: ViewRecord) -> str | None:
     return None
 
 
-def _cameras(records, unit_mm, report) -> Cameras | None:
+def _cameras(records, unit_mm, report, source) -> Cameras | None:
+    """Cameras of the records; every problem is reported against ``source`` (the file)."""
     vms = np.stack([r.viewmat for r in records]).copy()
     vms[:, :3, 3] *= unit_mm
     Ks = np.stack([r.K for r in records])
@@ -388,7 +392,7 @@ def _cameras(records, unit_mm, report) -> Cameras | None:
                 f"lies outside its {r.width}x{r.height} image"
             )
     if problems:
-        report.problems.extend(problems)
+        report.problems.extend(f"{source}: {p}" for p in problems)
         return None
     return Cameras(vms, Ks, widths, heights, names)
 
