@@ -102,8 +102,7 @@ def project(
         mid = 0.5 * (a + c)
         lam = mid + torch.sqrt((mid * mid - det).clamp_min(0.1))
         radii = torch.ceil(3.0 * torch.sqrt(lam)).to(torch.int64)
-        px = u + 0.0
-        inside = (px + radii > 0) & (px - radii < width) & (v + radii > 0) & (v - radii < height)
+        inside = (u + radii > 0) & (u - radii < width) & (v + radii > 0) & (v - radii < height)
         radii = torch.where(valid & inside & (det > 1e-12), radii, torch.zeros_like(radii))
     means2d = torch.stack([u, v], dim=-1)
     return Projected(means2d, conics, z, radii)
