@@ -178,24 +178,19 @@ CASES = {
 }
 
 
-def run_reconstruct(cap, out, *extra):
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "strandcap.cli",
-            "reconstruct",
-            str(cap),
-            "--out",
-            str(out),
-            "--iterations",
-            "5",
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+def run_reconstruct(cap, out, *extra, preexec_fn=None):
+    cmd = [
+        sys.executable,
+        "-m",
+        "strandcap.cli",
+        "reconstruct",
+        str(cap),
+        "--out",
+        str(out),
+        "--iterations",
+        "5",
+    ]
+    return subprocess.run([*cmd, *extra], capture_output=True, text=True, timeout=300, preexec_fn=preexec_fn)
 
 
 def assert_clean_failure(r, word, out):
@@ -240,23 +235,7 @@ def test_full_disk_mid_run_fails_cleanly_without_partial_files(good, tmp_path):
         resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
 
     out = tmp_path / "run"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "strandcap.cli",
-            "reconstruct",
-            str(good),
-            "--out",
-            str(out),
-            "--iterations",
-            "5",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        preexec_fn=small_files,
-    )
+    r = run_reconstruct(good, out, preexec_fn=small_files)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr and "error:" in r.stderr, r.stderr
     assert not list(out.rglob(".*.tmp*")), "a temp file was left behind"
