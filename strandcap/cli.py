@@ -238,13 +238,8 @@ def orient(
 
         from strandcap.io import CaptureOptions, load_capture
         from strandcap.io.images import write_image
-        from strandcap.stages.orientation import (
-            OrientationConfig,
-            orientation_map,
-            orientation_preview,
-            save_orientations,
-        )
-        from strandcap.stages.orientation.maps import OrientationMaps
+        from strandcap.pipeline import orientation_stage
+        from strandcap.stages.orientation import OrientationConfig, orientation_preview
 
         if orientations < 2:
             raise StrandcapError(f"--orientations must be at least 2, got {orientations}")
@@ -256,14 +251,13 @@ def orient(
                 f"{folder}: orientation maps already exist (pass --overwrite to replace them)"
             )
         (folder / "preview").mkdir(parents=True, exist_ok=True)
-        cfg = OrientationConfig(n_orientations=orientations)
         t0 = time.perf_counter()
-        for v, target in zip(progress(cap.views, desc="orientation maps", unit="view"), targets, strict=True):
-            angle, conf, _ = orientation_map(v.image, cfg)
-            save_orientations(OrientationMaps(v.name, angle, conf), target)
-            matte = None
-            if v.mattes:
-                matte = np.max(np.stack(list(v.mattes.values())), axis=0)
+        with progress(total=len(cap.views), desc="orientation maps", unit="view") as bar:
+            maps = orientation_stage(
+                cap, folder, OrientationConfig(n_orientations=orientations), False, lambda _: bar.update(1)
+            )
+        for v, (angle, conf) in zip(cap.views, maps, strict=True):
+            matte = np.max(np.stack(list(v.mattes.values())), axis=0) if v.mattes else None
             write_image(folder / "preview" / f"{v.name}.png", orientation_preview(angle, conf, matte))
         log.info("wrote %d orientation maps to %s in %.1f s", len(targets), folder, time.perf_counter() - t0)
 

@@ -150,7 +150,6 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
         run = _Run(out)
         q = MeshQuery(cap.mesh)
-        depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
 
         # stage 0: orientation maps
         t = time.perf_counter()
@@ -184,6 +183,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             ):
                 (out / "stage1.ckpt").unlink()  # a checkpoint of another configuration
             dev = pick_device(g_cfg.device)
+            depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]  # only stage I gates
             try:
                 views = prepare_views(cap, cfg.region, ori, depth, dev)
                 g, hist = train_gaussians(

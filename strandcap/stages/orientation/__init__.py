@@ -8,7 +8,6 @@ from strandcap.stages.orientation.gabor import (
 )
 from strandcap.stages.orientation.maps import (
     OrientationMaps,
-    capture_orientations,
     load_orientations,
     orientation_preview,
     save_orientations,
@@ -17,7 +16,6 @@ from strandcap.stages.orientation.maps import (
 __all__ = [
     "OrientationConfig",
     "OrientationMaps",
-    "capture_orientations",
     "gabor_kernels",
     "load_orientations",
     "orientation_map",

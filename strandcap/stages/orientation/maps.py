@@ -1,4 +1,5 @@
-"""Orientation maps of a whole capture: compute per view, save, load, preview."""
+"""Orientation maps of a view: container, save, load, preview (the capture-wide stage is
+:func:`strandcap.pipeline.orientation_stage`)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from strandcap.core import Capture
-from strandcap.stages.orientation.gabor import OrientationConfig, orientation_map
 
 
 @dataclass
@@ -26,17 +24,6 @@ class OrientationMaps:
     name: str
     angle: np.ndarray
     confidence: np.ndarray
-
-
-def capture_orientations(capture: Capture, cfg: OrientationConfig | None = None, progress=None):
-    """Orientation maps of every view of ``capture``: list of :class:`OrientationMaps`."""
-    out = []
-    for v in capture.views:
-        angle, conf, _ = orientation_map(v.image, cfg)
-        out.append(OrientationMaps(v.name, angle, conf))
-        if progress is not None:
-            progress(v.name)
-    return out
 
 
 def save_orientations(maps: OrientationMaps, path) -> None:
