@@ -388,7 +388,21 @@ def _stage_progress(iterations: int):
                 bar.update(it)
             bar.update(1)
             if it % 10 == 0:
-                bar.set_postfix(loss=f"{st['loss']:.4f}", psnr=f"{st['psnr']:.1f}", gaussians=st["count"])
+                bar.set_postfix(
+                    loss=f"{st['loss']:.4f}", psnr=f"{st['psnr']:.1f}", gaussians=str(st["count"])
+                )
+        elif stage == "strands":
+            name, what = info
+            if "gaussians" in bars:
+                bars.pop("gaussians").close()
+            if stage not in bars:
+                bars[stage] = progress(total=6, desc="stages II+III strands", unit="step", delay=0.0)
+            bars[stage].update(1)
+            bars[stage].set_postfix_str(f"{name}: {what}")
+        elif stage == "report":
+            for b in list(bars.values()):
+                b.close()
+            bars.clear()
 
     def close():
         for b in bars.values():
@@ -420,6 +434,8 @@ def _print_summary(summary: dict, out: Path) -> None:
         typer.echo(f"  {stage:<12} {rec['seconds']:8.1f} s  peak {rec['peak_rss_mb'] / 1024:.2f} GB  {extra}")
     names = ("strands.usdc", "strands.hair", "strands.npz", "gaussians.ply", "summary.json")
     typer.echo("outputs: " + ", ".join(str(out / n) for n in names))
+    if (out / "report.html").exists():
+        typer.echo(f"report: {out / 'report.html'}")
 
 
 @app.command()
@@ -477,9 +493,8 @@ def demo(
     import json
 
     def run():
-        from strandcap.eval import evaluate, format_table
-        from strandcap.io import read_strands
-        from strandcap.io.atomic import write_text_atomic
+        from strandcap.eval import format_table
+        from strandcap.eval.metrics import Evaluation
         from strandcap.pipeline import reconstruct as run_reconstruct
         from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
@@ -506,15 +521,33 @@ def demo(
             summary = run_reconstruct(cap_dir, folder / "run", cfg, progress=cb)
         finally:
             close()
-        ev = evaluate(
-            read_strands(folder / "run" / "strands.npz"),
-            read_strands(cap_dir / "gt_strands.npz"),
-            region=region,
-        )
-        write_text_atomic(folder / "run" / "metrics.json", json.dumps(ev.to_dict(), indent=1))
+        run_dir = folder / "run"
+        ev = Evaluation.from_dict(json.loads((run_dir / "metrics.json").read_text()))
         typer.echo(format_table(ev, f"{region} demo: reconstructed vs ground truth"))
-        _print_summary(summary, folder / "run")
+        _print_summary(summary, run_dir)
         typer.echo(f"total {time.perf_counter() - t0:.0f} s")
+
+    _guard(run)
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="A run folder written by reconstruct or demo.")],
+    capture: Annotated[
+        Path | None, typer.Option(help="Capture folder (default: the one in RUN/summary.json).")
+    ] = None,
+    views: Annotated[int, typer.Option(help="Camera views with a row of pictures.")] = 4,
+):
+    """(Re)write RUN/report.html: photographs next to strand renders, orientation maps, Gaussians
+    before/after filtering, strands by direction and root status, UV roots, timings, metrics."""
+
+    def run():
+        from strandcap.report import ReportConfig, write_report
+
+        if views < 1:
+            raise StrandcapError(f"--views must be at least 1, got {views}")
+        path = write_report(run_dir, capture, ReportConfig(views=views))
+        typer.echo(f"report: {path}")
 
     _guard(run)
 

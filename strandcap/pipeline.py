@@ -39,6 +39,7 @@ class ReconstructConfig:
         gaussians: stage I (defaults to the region preset).
         tracing: stage II (region preset for tracing).
         grounding: stage III (region given).
+        report: write ``RUN/report.html`` at the end (a few seconds).
     """
 
     region: str = "eyebrow"
@@ -46,6 +47,7 @@ class ReconstructConfig:
     gaussians: GaussianStageConfig | None = None
     tracing: TracingConfig | None = None
     grounding: GroundingConfig | None = None
+    report: bool = True
 
     def resolved(self) -> ReconstructConfig:
         return dataclasses.replace(
@@ -222,12 +224,16 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             steps = run.state.get("strands_steps", {})
         else:
             steps = {}
-            s = trace_gaussians(
-                g, cap.mesh, cfg.tracing, q, on_step=lambda n, sec, _: steps.__setitem__(n, sec)
-            )
+
+            def on_step(name, seconds, what):
+                steps[name] = seconds
+                if progress:
+                    progress("strands", (name, what))
+
+            s = trace_gaussians(g, cap.mesh, cfg.tracing, q, on_step=on_step)
             t3 = time.perf_counter()
             s = ground(s, cap.mesh, cap.gravity, cfg.grounding, q)
-            steps["ground"] = time.perf_counter() - t3
+            on_step("ground", time.perf_counter() - t3, f"{int(s.grounded.sum())} of {s.n_strands} grounded")
             if s.n_strands == 0:
                 raise StrandcapError(
                     f"{capture_path}: no strands could be traced from the {cfg.region} Gaussians"
@@ -246,7 +252,27 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         )
         run.summary["region"] = cfg.region
         run.summary["capture"] = str(capture_path)
+
+        # evaluation against the ground truth a synthetic capture carries, then the report
+        gt_path = Path(capture_path) / "gt_strands.npz"
+        if gt_path.exists():
+            from strandcap.eval import evaluate
+            from strandcap.io import read_strands
+
+            gt = read_strands(gt_path)
+            ev = evaluate(s, gt, region=cfg.region)
+            write_text_atomic(out / "metrics.json", json.dumps(ev.to_dict(), indent=1))
+            run.summary["metrics"] = "metrics.json"
         run.write_summary()
+        if cfg.report:
+            from strandcap.report import write_report
+
+            t = time.perf_counter()
+            if progress:
+                progress("report", "report.html")
+            write_report(out, cap)
+            run.summary["report_seconds"] = round(time.perf_counter() - t, 2)
+            run.write_summary()
         return run.summary
     finally:
         logging.getLogger("strandcap").removeHandler(handler)

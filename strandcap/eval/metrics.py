@@ -74,6 +74,11 @@ class Evaluation:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> Evaluation:
+        """The inverse of :meth:`to_dict` (e.g. a run's ``metrics.json``)."""
+        return cls(**{**d, "scores": [ThresholdScore(**s) for s in d["scores"]]})
+
 
 class _Samples:
     """Uniformly resampled strands: points, tangents, strand ids, arc parameter, segments."""
