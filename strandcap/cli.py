@@ -411,7 +411,7 @@ def _stage_progress(iterations: int):
     return cb, close
 
 
-def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every=None):
+def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every=None, adapt=True, sets=()):
     from strandcap.pipeline import ReconstructConfig
     from strandcap.stages.gaussians import preset
 
@@ -423,9 +423,12 @@ def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every
             raise StrandcapError(f"--iterations must be at least 1, got {iterations}")
         changes["iterations"] = iterations
     try:
-        return ReconstructConfig(region=region, gaussians=preset(region, **changes))
+        cfg = ReconstructConfig(region=region, gaussians=preset(region, **changes), adapt_tracing=adapt)
     except ValueError as exc:
         raise StrandcapError(str(exc)) from None
+    from strandcap.config_overrides import apply_overrides
+
+    return apply_overrides(cfg.resolved(), sets)
 
 
 def _print_summary(summary: dict, out: Path) -> None:
@@ -453,6 +456,17 @@ def reconstruct(
         int | None, typer.Option(help="Stage I checkpoint interval (iterations).")
     ] = None,
     unit_mm: Annotated[str | None, typer.Option(help="Millimetres per capture unit (or m/cm/mm).")] = None,
+    adapt_tracing: Annotated[
+        bool, typer.Option(help="Scale stage II's spatial parameters with the capture's pixel footprint.")
+    ] = True,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override any configuration field by its path in config.json, e.g. "
+            "--set tracing.trace.radius_mm=0.4 --set gaussians.lr.means=2e-4 (repeatable).",
+        ),
+    ] = None,
 ):
     """Stages 0 -> I -> II -> III into OUT: strands.usdc/.hair/.npz, gaussians.ply, summary.json.
     Rerunning the same command skips finished stages and resumes stage I from its checkpoint."""
@@ -467,7 +481,9 @@ def reconstruct(
             if not regions:
                 raise StrandcapError(f"{capture}: has no mattes for any hair region")
         for r in regions:
-            cfg = _reconstruct_config(r, iterations, gate, device, seed, checkpoint_every)
+            cfg = _reconstruct_config(
+                r, iterations, gate, device, seed, checkpoint_every, adapt_tracing, set_ or ()
+            )
             target = out if len(regions) == 1 else out / r
             cb, close = _stage_progress(cfg.gaussians.iterations)
             try:
@@ -485,11 +501,14 @@ def demo(
     region: Annotated[str, typer.Option(help="eyebrow (default) or beard (a beard patch).")] = "eyebrow",
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
     views: Annotated[int, typer.Option(help="Synthetic cameras.")] = 16,
-    res: Annotated[int, typer.Option(help="Image size in pixels.")] = 256,
-    iterations: Annotated[int | None, typer.Option(help="Stage I steps (default: the preset's).")] = None,
+    res: Annotated[int, typer.Option(help="Image size in pixels.")] = 512,
+    iterations: Annotated[
+        int, typer.Option(help="Stage I steps (1500 keeps the demo near 8 minutes on 2 cores).")
+    ] = 1500,
     seed: Annotated[int, typer.Option(help="Groom, rig and stage I seed.")] = 0,
 ):
-    """Synthesize a small capture, reconstruct it, score it against the ground truth."""
+    """Synthesize a small capture, reconstruct it, score it against the ground truth, and write
+    the report (RUN/report.html)."""
     import json
 
     def run():

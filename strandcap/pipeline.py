@@ -39,6 +39,9 @@ class ReconstructConfig:
         gaussians: stage I (defaults to the region preset).
         tracing: stage II (region preset for tracing).
         grounding: stage III (region given).
+        adapt_tracing: scale stage II's spatial parameters with the pixel footprint of the
+            capture at the hair (:func:`~strandcap.stages.tracing.adapt_to_footprint`); the
+            paper's values apply unchanged to captures that resolve single hairs.
         report: write ``RUN/report.html`` at the end (a few seconds).
     """
 
@@ -47,6 +50,7 @@ class ReconstructConfig:
     gaussians: GaussianStageConfig | None = None
     tracing: TracingConfig | None = None
     grounding: GroundingConfig | None = None
+    adapt_tracing: bool = True
     report: bool = True
 
     def resolved(self) -> ReconstructConfig:
@@ -215,6 +219,14 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
 
         # stages II + III
         t = time.perf_counter()
+        from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px
+
+        footprint = footprint_mm_per_px(g, cap.cameras)
+        tracing = adapt_to_footprint(cfg.tracing, footprint) if cfg.adapt_tracing else cfg.tracing
+        if tracing is not cfg.tracing:
+            log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)
+            cfg = dataclasses.replace(cfg, tracing=tracing)
+            write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
         fp2 = _fingerprint(cfg.tracing) + _fingerprint(cfg.grounding) + fp1
         outputs = ["strands.npz", "strands.usdc", "strands.hair"]
         if run.done("strands", fp2, outputs):
@@ -248,6 +260,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             time.perf_counter() - t,
             strands=s.n_strands,
             grounded=int(s.grounded.sum()),
+            footprint_mm_per_px=round(footprint, 4),
             steps=steps,
         )
         run.summary["region"] = cfg.region

@@ -12,11 +12,18 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
-from strandcap.stages.tracing.pipeline import TracingConfig, trace_gaussians
+from strandcap.stages.tracing.pipeline import (
+    TracingConfig,
+    adapt_to_footprint,
+    footprint_mm_per_px,
+    trace_gaussians,
+)
 from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
 
 __all__ = [
     "TRACE_PRESETS",
+    "adapt_to_footprint",
+    "footprint_mm_per_px",
     "FilterConfig",
     "StitchConfig",
     "TraceConfig",

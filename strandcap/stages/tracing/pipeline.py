@@ -7,12 +7,15 @@ is how the CLI shows progress per step and the benchmarks collect timings.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from strandcap.core import GaussianSet, HeadMesh, Strands
+import numpy as np
+
+from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
     FilterConfig,
@@ -53,6 +56,60 @@ class TracingConfig:
         if self.region not in TRACE_PRESETS:
             raise ValueError(f"unknown region {self.region!r}; expected one of {', '.join(TRACE_PRESETS)}")
         return TRACE_PRESETS[self.region]
+
+
+#: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
+#: the paper's captures resolve single hairs (a few hair widths per pixel at most).
+FINE_FOOTPRINT_MM = 0.15
+
+
+def footprint_mm_per_px(g: GaussianSet, cameras: Cameras) -> float:
+    """Median over views of (median camera depth of the Gaussians in front) / focal length: the
+    size of one pixel at the hair, mm. NaN when no Gaussian is in front of any camera."""
+    per_view = []
+    for i in range(len(cameras)):
+        z = cameras.to_camera(g.means, i)[:, 2]
+        z = z[z > 0]
+        if len(z):
+            per_view.append(float(np.median(z)) / float(cameras.Ks[i, 0, 0]))
+    return float(np.median(per_view)) if per_view else float("nan")
+
+
+def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float) -> TracingConfig:
+    """Stage II parameters for Gaussians fitted to images whose pixel covers ``footprint_mm``.
+
+    Stage I positions are only as sharp as a pixel: once a pixel spans several hairs
+    (footprint above :data:`FINE_FOOTPRINT_MM`), the spatial scales grow with it (never below
+    the preset): mean-shift bandwidth 0.7 px (search radius twice that), tracing radius 1.7 px,
+    minimum strand 5 px, stitch gap 10 px with end tangents over 3.4 px; angular tolerances widen
+    (tracing 35 deg, stitching 40 deg) and the needle test admits flatter Gaussians (erank
+    2.2). Measured on the synthetic eyebrow at 512 px (0.3 mm/px): F1 at 0.5 mm / 30 deg 0.66 ->
+    0.74, SC 0.35 -> 0.52 (benchmarks/README.md). Finer footprints return ``cfg`` unchanged.
+    """
+    if not np.isfinite(footprint_mm) or footprint_mm <= FINE_FOOTPRINT_MM:
+        return cfg
+    f = float(footprint_mm)
+    tr = cfg.trace_config()
+    ms = cfg.mean_shift
+    sigma = max(ms.sigma_p_mm, 0.7 * f)
+    st = cfg.stitch
+    return dataclasses.replace(
+        cfg,
+        filter=dataclasses.replace(cfg.filter, max_erank=max(cfg.filter.max_erank, 2.2)),
+        mean_shift=dataclasses.replace(ms, sigma_p_mm=sigma, radius_mm=max(ms.radius_mm, 2.0 * sigma)),
+        trace=dataclasses.replace(
+            tr,
+            radius_mm=max(tr.radius_mm, 1.7 * f),
+            angle_deg=max(tr.angle_deg, 35.0),
+            min_strand_mm=max(tr.min_strand_mm, 5.0 * f),
+        ),
+        stitch=dataclasses.replace(
+            st,
+            link_mm=max(st.link_mm, 10.0 * f),
+            tangent_mm=max(st.tangent_mm, 3.4 * f),
+            angle_deg=max(st.angle_deg, 40.0),
+        ),
+    )
 
 
 def trace_gaussians(

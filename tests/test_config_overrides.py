@@ -1,0 +1,76 @@
+"""--set overrides of nested configs, and stage II's footprint adaptation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from strandcap.config_overrides import apply_overrides
+from strandcap.core import Cameras, GaussianSet
+from strandcap.core.errors import StrandcapError
+from strandcap.pipeline import ReconstructConfig
+from strandcap.stages.tracing import TracingConfig, adapt_to_footprint, footprint_mm_per_px
+
+
+def test_overrides_reach_nested_fields_with_their_types():
+    cfg = ReconstructConfig(region="eyebrow").resolved()
+    out = apply_overrides(
+        cfg,
+        [
+            "tracing.trace.radius_mm=0.4",
+            "gaussians.densify.max_gaussians=1000",
+            "gaussians.gate=off",
+            "adapt_tracing=false",
+        ],
+    )
+    assert out.tracing.trace.radius_mm == 0.4
+    assert out.gaussians.densify.max_gaussians == 1000 and isinstance(
+        out.gaussians.densify.max_gaussians, int
+    )
+    assert out.gaussians.gate is False and out.adapt_tracing is False
+    # the rest of the preset survives, and the input is untouched
+    assert out.tracing.trace.step_mm == cfg.tracing.trace_config().step_mm
+    assert cfg.tracing.trace is None and cfg.gaussians.gate is True
+
+
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        ("tracing.trace.radius=1", "unknown field 'radius'"),
+        ("tracing.trace.radius_mm=abc", "not a valid float"),
+        ("gaussians.iterations=2.5", "not a valid int"),
+        ("tracing=3", "is a group"),
+        ("gaussians.gate=maybe", "not a valid bool"),
+        ("radius", "expected path=value"),
+        ("=1", "empty"),
+    ],
+)
+def test_bad_overrides_say_which_and_why(bad, words):
+    with pytest.raises(StrandcapError, match=words):
+        apply_overrides(ReconstructConfig(region="eyebrow").resolved(), [bad])
+
+
+def test_footprint_is_depth_over_focal_length():
+    K = np.array([[500.0, 0, 128], [0, 500.0, 128], [0, 0, 1]])
+    cams = Cameras(np.stack([np.eye(4)] * 2), np.stack([K, K]), [256] * 2, [256] * 2)
+    n = 101
+    means = np.zeros((n, 3))
+    means[:, 2] = np.linspace(100, 200, n)  # median depth 150 mm
+    g = GaussianSet(means, np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)), np.zeros(n))
+    assert footprint_mm_per_px(g, cams) == pytest.approx(150 / 500)
+
+
+def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
+    cfg = TracingConfig(region="eyebrow")
+    assert adapt_to_footprint(cfg, 0.05) is cfg
+    assert adapt_to_footprint(cfg, float("nan")) is cfg
+    coarse = adapt_to_footprint(cfg, 0.3)
+    base = cfg.trace_config()
+    assert coarse.trace.radius_mm == pytest.approx(0.51)
+    assert coarse.trace.step_mm == base.step_mm  # the Euler step is the paper's
+    for name in ("radius_mm", "angle_deg", "min_strand_mm"):
+        assert getattr(coarse.trace, name) >= getattr(base, name)
+    for f in dataclasses.fields(cfg.stitch):
+        if f.name in ("link_mm", "tangent_mm", "angle_deg"):
+            assert getattr(coarse.stitch, f.name) >= getattr(cfg.stitch, f.name)
+    assert coarse.mean_shift.radius_mm == pytest.approx(2 * coarse.mean_shift.sigma_p_mm)
