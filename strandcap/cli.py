@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import logging
 import sys
@@ -428,6 +429,11 @@ def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every
         raise StrandcapError(str(exc)) from None
     from strandcap.config_overrides import apply_overrides
 
+    sets = list(sets)
+    if any(x.strip().startswith("tracing.") for x in sets) and not any(
+        x.strip().startswith("adapt_tracing") for x in sets
+    ):
+        cfg = dataclasses.replace(cfg, adapt_tracing=False)  # stage II values set by hand stay as set
     return apply_overrides(cfg.resolved(), sets)
 
 
@@ -464,7 +470,8 @@ def reconstruct(
         typer.Option(
             "--set",
             help="Override any configuration field by its path in config.json, e.g. "
-            "--set tracing.trace.radius_mm=0.4 --set gaussians.lr.means=2e-4 (repeatable).",
+            "--set tracing.trace.radius_mm=0.4 --set gaussians.densify.max_gaussians=200000 "
+            "(repeatable; setting a tracing field turns the footprint adaptation off).",
         ),
     ] = None,
 ):

@@ -74,3 +74,15 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
         if f.name in ("link_mm", "tangent_mm", "angle_deg"):
             assert getattr(coarse.stitch, f.name) >= getattr(cfg.stitch, f.name)
     assert coarse.mean_shift.radius_mm == pytest.approx(2 * coarse.mean_shift.sigma_p_mm)
+
+
+def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():
+    from strandcap.cli import _reconstruct_config
+
+    assert _reconstruct_config("eyebrow", None, True, "auto", 0).adapt_tracing
+    cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=["tracing.trace.radius_mm=0.4"])
+    assert not cfg.adapt_tracing and cfg.tracing.trace.radius_mm == 0.4
+    cfg = _reconstruct_config(
+        "eyebrow", None, True, "auto", 0, sets=["tracing.trace.radius_mm=0.4", "adapt_tracing=true"]
+    )
+    assert cfg.adapt_tracing

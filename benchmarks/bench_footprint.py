@@ -1,0 +1,68 @@
+"""Stage II at a coarse pixel footprint: the paper's parameters against the footprint-adapted
+ones (`strandcap.stages.tracing.adapt_to_footprint`), side by side on one stage I result.
+
+    .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow]
+
+RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply is traced again
+both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import report  # noqa: E402
+
+from strandcap.eval import evaluate  # noqa: E402
+from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
+from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
+from strandcap.stages.tracing import (  # noqa: E402
+    TracingConfig,
+    adapt_to_footprint,
+    footprint_mm_per_px,
+    trace_gaussians,
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("run", type=Path)
+    ap.add_argument("capture", type=Path)
+    ap.add_argument("--region", default="eyebrow")
+    a = ap.parse_args()
+    g = read_gaussians(a.run / "gaussians.ply")
+    gt = read_strands(a.capture / "gt_strands.npz")
+    cap = load_capture(a.capture, CaptureOptions(regions=(a.region,)))
+    q = MeshQuery(cap.mesh)
+    f = footprint_mm_per_px(g, cap.cameras)
+    paper = TracingConfig(region=a.region)
+    rows = []
+    for name, cfg in (("paper parameters", paper), ("footprint-adapted", adapt_to_footprint(paper, f))):
+        t = time.perf_counter()
+        s = ground(
+            trace_gaussians(g, cap.mesh, cfg, q), cap.mesh, cap.gravity, GroundingConfig(region=a.region), q
+        )
+        sec = time.perf_counter() - t
+        ev = evaluate(s, gt, region=a.region)
+        cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
+        rows.append(
+            {
+                "benchmark": f"{name}: F1/SC at the 3 thresholds",
+                "value": f"{cells}; {s.n_strands} strands, W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
+            }
+        )
+    report(
+        "footprint",
+        rows,
+        {"run": str(a.run), "gaussians": len(g), "footprint_mm_per_px": f},
+    )
+    print(f"{len(g)} Gaussians; pixel footprint {f:.3f} mm")
+
+
+if __name__ == "__main__":
+    main()
