@@ -1,11 +1,16 @@
 """Stage I (issue 5): depth-gated Gaussian optimisation on synthetic captures, with and without
 the gate (same seed, same iterations), then stages II+III on its output.
 
-    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard ...]
+    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard ...] [--subsurface]
 
 Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
 whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
 Pictures of both runs go to docs/stage1/.
+
+``--subsurface`` starts both arms from a plain 3DGS's initialisation (the visual hull without
+the mesh, down to max_distance under the skin: ``InitConfig.subsurface``), the setting in which
+the paper shows the ungated optimiser keeping sub-surface Gaussians; the default starts both
+from strandcap's initialisation, outside the skin.
 """
 
 from __future__ import annotations
@@ -76,7 +81,7 @@ def picture(g, cap, q, name, title):
     write_image(DOCS / name, img8.astype(np.float32) / 255)
 
 
-def run_case(name, spec):
+def run_case(name, spec, subsurface=False):
     torch.set_num_threads(2)
     t = time.perf_counter()
     sc = synthesize(spec["synth"])
@@ -88,6 +93,7 @@ def run_case(name, spec):
     rows = []
     for gate in (True, False):
         cfg = preset(spec["region"], iterations=spec["iterations"], gate=gate)
+        cfg.init.subsurface = subsurface
         views = prepare_views(cap, cfg.region, ori, depth, torch.device("cpu"))
         g, hist = train_gaussians(cap, views, cfg, depth)
         held = [i for i in range(len(views)) if i % cfg.holdout_every == 0]
@@ -96,7 +102,7 @@ def run_case(name, spec):
         op = 1 / (1 + np.exp(-g.opacity_logits))
         inside = float(op[sd < 0].sum() / op.sum())
         deep = float(op[sd < -cfg.gate_eps_mm].sum() / op.sum())
-        tag = "gated" if gate else "ungated"
+        tag = ("gated" if gate else "ungated") + ("_subsurface" if subsurface else "")
         picture(
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
@@ -140,12 +146,14 @@ def run_case(name, spec):
 
 
 def main():
-    names = sys.argv[1:] or list(CASES)
+    args = sys.argv[1:]
+    subsurface = "--subsurface" in args
+    names = [a for a in args if not a.startswith("--")] or list(CASES)
     rows = []
     for n in names:
-        rows += run_case(n, CASES[n])
+        rows += run_case(n, CASES[n], subsurface)
     rows.append({"benchmark": "peak RSS", "value": f"{peak_rss_mb():.0f} MB"})
-    report("bench_stage1_" + "_".join(names), rows)
+    report("bench_stage1_" + "_".join(names) + ("_subsurface" if subsurface else ""), rows)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,10 @@ class InitConfig:
         matte_threshold: a candidate must project inside the matte (above this) in every view
             that sees it unoccluded.
         scale_mm: initial standard deviation along the needle axis; the others are 1/4 of it.
+        subsurface: also sample down to ``max_distance_mm`` under the skin, with a visual hull
+            that ignores the mesh: the initialisation of a plain 3DGS, which knows no mesh.
+            False (the default) keeps every initial Gaussian outside the skin. The gate
+            ablation protocol (benchmarks/bench_stage1.py) starts both arms from this.
     """
 
     count: int = 20000
@@ -26,6 +30,7 @@ class InitConfig:
     candidates_factor: int = 8
     matte_threshold: float = 0.3
     scale_mm: float = 0.25
+    subsurface: bool = False
 
 
 @dataclass
@@ -61,6 +66,11 @@ class DensifyConfig:
         reset_every: reset opacities to ``reset_opacity`` this often (3DGS: 3000 of 30k
             iterations; 1000 here for runs of a few thousand), never in the last 40% of a run.
         max_gaussians: never grow beyond this many.
+        prune_hidden: with the gate on, remove at every densification step the Gaussians
+            whose centre lies more than eps behind the skin (or off screen) in every training
+            view: the gate hides them everywhere, so they get no gradient and would otherwise
+            stay as sub-surface dead weight (paper 3.1: gating "prevents gradients from flowing
+            to spurious sub-surface geometry").
     """
 
     start: int = 300
@@ -72,6 +82,7 @@ class DensifyConfig:
     reset_every: int = 1000
     reset_opacity: float = 0.01
     max_gaussians: int = 400_000
+    prune_hidden: bool = True
 
 
 @dataclass

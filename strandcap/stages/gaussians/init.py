@@ -1,5 +1,6 @@
 """Stage I initialisation: Gaussians inside the mattes' visual hull, outside the mesh, within a
-region-dependent distance of it (DESIGN.md)."""
+region-dependent distance of it (DESIGN.md); optionally also under the skin (``subsurface``,
+a plain 3DGS's initialisation, for the gate ablation)."""
 
 from __future__ import annotations
 
@@ -69,9 +70,12 @@ def init_gaussians(
     bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
     pts = mesh.point_at(f, bary)
     nrm = mesh.normal_at(f, bary)
-    lift = rng.uniform(cfg.min_distance_mm, cfg.max_distance_mm, n_cand)
+    low = -cfg.max_distance_mm if cfg.subsurface else cfg.min_distance_mm
+    lift = rng.uniform(low, cfg.max_distance_mm, n_cand)
     pts = pts + lift[:, None] * nrm
-    seen, outside = visible_in_matte(pts, sub, ms, ds, cfg.matte_threshold)
+    # a mesh-agnostic hull (no occlusion by the head) for the plain-3DGS initialisation
+    hull_depth = [np.full_like(d, np.inf) for d in ds] if cfg.subsurface else ds
+    seen, outside = visible_in_matte(pts, sub, ms, hull_depth, cfg.matte_threshold)
     keep = np.flatnonzero((seen >= 2) & (outside == 0))
     if keep.size > cfg.count:
         keep = rng.choice(keep, cfg.count, replace=False)

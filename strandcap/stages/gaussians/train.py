@@ -183,6 +183,32 @@ def _densify(params, opt, grad_acc, grad_cnt, cfg: GaussianStageConfig, extent: 
     return len(clone), len(split), int((~keep).sum()) - len(split)
 
 
+def hidden_everywhere(
+    means: torch.Tensor,  # [N, 3]
+    views: list[ViewTensors],
+    eps: float,
+) -> torch.Tensor:  # [N] bool
+    """Gaussians whose centre is off screen, behind the camera, or more than ``eps`` behind the
+    skin (the view's mesh depth at the centre's pixel) in every one of ``views``."""
+    hidden = torch.ones(len(means), dtype=torch.bool, device=means.device)
+    for v in views:
+        cam = means @ v.viewmat[:3, :3].T + v.viewmat[:3, 3]
+        z = cam[:, 2]
+        uv = cam[:, :2] / z.clamp_min(1e-9)[:, None] @ v.K[:2, :2].T + v.K[:2, 2]
+        px, py = torch.floor(uv[:, 0]).long(), torch.floor(uv[:, 1]).long()
+        on = (z > 0) & (px >= 0) & (px < v.width) & (py >= 0) & (py < v.height)
+        d = torch.full_like(z, -float("inf"))
+        d[on] = v.mesh_depth[py[on], px[on]]
+        hidden &= ~(on & (z <= d + eps))
+    return hidden
+
+
+def _prune(params, opt, drop: torch.Tensor) -> int:
+    keep = torch.nonzero(~drop).flatten()
+    _replace_params(params, opt, keep, None)
+    return int(drop.sum())
+
+
 def _reset_opacity(params, opt, value: float):
     with torch.no_grad():
         logit = math.log(value / (1 - value))
@@ -319,6 +345,13 @@ def train_gaussians(
         if d.start <= it < d.stop and it % d.every == 0 and it > 0:
             gen = torch.Generator(device=device).manual_seed(cfg.seed + it)
             c, s, p = _densify(params, opt, grad_acc, grad_cnt, cfg, extent, gen)
+            if cfg.gate and d.prune_hidden:
+                with torch.no_grad():
+                    drop = hidden_everywhere(
+                        params["means"].detach(), [views[i] for i in train_idx], cfg.gate_eps_mm
+                    )
+                if bool(drop.any()) and not bool(drop.all()):
+                    p += _prune(params, opt, drop)
             grad_acc = torch.zeros(len(params["means"]), device=device)
             grad_cnt = torch.zeros(len(params["means"]), device=device)
             log.debug("iteration %d: cloned %d, split %d, pruned %d -> %d", it, c, s, p, len(params["means"]))
