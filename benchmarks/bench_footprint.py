@@ -57,7 +57,7 @@ def main() -> None:
             }
         )
     report(
-        "footprint",
+        f"footprint_{a.region}",
         rows,
         {"run": str(a.run), "gaussians": len(g), "footprint_mm_per_px": f},
     )

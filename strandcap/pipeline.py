@@ -88,11 +88,21 @@ class _Run:
 
         write_text_atomic(self.state_path, json.dumps(self.state, indent=1))
 
-    def finish(self, stage: str, fingerprint: str, seconds: float, **figures) -> None:
-        self.state[stage] = {"fingerprint": fingerprint}
-        self.save()
+    def finish(self, stage: str, fingerprint: str, seconds: float, reused: bool = False, **figures) -> None:
+        """Record a finished stage. A ``reused`` stage (skipped: done before with the same
+        configuration) keeps the seconds and memory of the run that computed it."""
+        old = self.state.get(stage, {}).get("record")
+        if reused and old:
+            self.summary["stages"][stage] = {**old, "reused": True}
+            return
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-        self.summary["stages"][stage] = {"seconds": round(seconds, 2), "peak_rss_mb": round(peak), **figures}
+        record = {"seconds": round(seconds, 2), "peak_rss_mb": round(peak), **figures}
+        self.state[stage] = {
+            "fingerprint": fingerprint,
+            "record": json.loads(json.dumps(record, default=str)),
+        }
+        self.save()
+        self.summary["stages"][stage] = record
 
     def write_summary(self) -> None:
         from strandcap.io.atomic import write_text_atomic
@@ -178,7 +188,8 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         t = time.perf_counter()
         g_cfg = cfg.gaussians
         fp1 = _fingerprint(g_cfg) + fp0
-        if run.done("gaussians", fp1, ["gaussians.ply"]):
+        stage1_reused = run.done("gaussians", fp1, ["gaussians.ply"])
+        if stage1_reused:
             g = read_gaussians(out / "gaussians.ply")
             log.info("stage I already done: %d Gaussians", len(g))
             figures = run.state.get("gaussians_figures", {})
@@ -215,7 +226,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             del hist, views
             if torch.cuda.is_available():
                 torch.cuda.empty_cache()
-        run.finish("gaussians", fp1, time.perf_counter() - t, **figures)
+        run.finish("gaussians", fp1, time.perf_counter() - t, reused=stage1_reused, **figures)
 
         # stages II + III
         t = time.perf_counter()
@@ -229,7 +240,8 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
         fp2 = _fingerprint(cfg.tracing) + _fingerprint(cfg.grounding) + fp1
         outputs = ["strands.npz", "strands.usdc", "strands.hair"]
-        if run.done("strands", fp2, outputs):
+        strands_reused = run.done("strands", fp2, outputs)
+        if strands_reused:
             from strandcap.io import read_strands
 
             s = read_strands(out / "strands.npz")
@@ -258,6 +270,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             "strands",
             fp2,
             time.perf_counter() - t,
+            reused=strands_reused,
             strands=s.n_strands,
             grounded=int(s.grounded.sum()),
             footprint_mm_per_px=round(footprint, 4),

@@ -68,7 +68,8 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     base = cfg.trace_config()
     assert coarse.trace.radius_mm == pytest.approx(0.51)
     assert coarse.trace.step_mm == base.step_mm  # the Euler step is the paper's
-    for name in ("radius_mm", "angle_deg", "min_strand_mm"):
+    assert coarse.trace.min_strand_mm == base.min_strand_mm
+    for name in ("radius_mm", "angle_deg"):
         assert getattr(coarse.trace, name) >= getattr(base, name)
     for f in dataclasses.fields(cfg.stitch):
         if f.name in ("link_mm", "tangent_mm", "angle_deg"):
@@ -86,3 +87,12 @@ def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():
         "eyebrow", None, True, "auto", 0, sets=["tracing.trace.radius_mm=0.4", "adapt_tracing=true"]
     )
     assert cfg.adapt_tracing
+
+
+def test_adaptation_stops_growing_past_the_coarsest_footprint():
+    from strandcap.stages.tracing.pipeline import COARSEST_ADAPTED_FOOTPRINT_MM
+
+    cfg = TracingConfig(region="beard")
+    a = adapt_to_footprint(cfg, COARSEST_ADAPTED_FOOTPRINT_MM)
+    b = adapt_to_footprint(cfg, 5 * COARSEST_ADAPTED_FOOTPRINT_MM)
+    assert a == b

@@ -61,6 +61,9 @@ class TracingConfig:
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
 #: the paper's captures resolve single hairs (a few hair widths per pixel at most).
 FINE_FOOTPRINT_MM = 0.15
+#: Beyond this footprint the adaptation stops growing: such images do not resolve strands (a
+#: pixel spans five or more hairs), and wider searches only join neighbours and cost memory.
+COARSEST_ADAPTED_FOOTPRINT_MM = 0.35
 
 
 def footprint_mm_per_px(g: GaussianSet, cameras: Cameras) -> float:
@@ -81,14 +84,24 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float) -> TracingConfig
     Stage I positions are only as sharp as a pixel: once a pixel spans several hairs
     (footprint above :data:`FINE_FOOTPRINT_MM`), the spatial scales grow with it (never below
     the preset): mean-shift bandwidth 0.7 px (search radius twice that), tracing radius 1.7 px,
-    minimum strand 5 px, stitch gap 10 px with end tangents over 3.4 px; angular tolerances widen
-    (tracing 35 deg, stitching 40 deg) and the needle test admits flatter Gaussians (erank
-    2.2). Measured on the synthetic eyebrow at 512 px (0.3 mm/px): F1 at 0.5 mm / 30 deg 0.66 ->
-    0.74, SC 0.35 -> 0.52 (benchmarks/README.md). Finer footprints return ``cfg`` unchanged.
+    stitch gap 10 px with end tangents over 3.4 px; angular tolerances widen (tracing 35 deg,
+    stitching 40 deg) and the needle test admits flatter Gaussians (erank 2.2). The minimum
+    strand length stays the preset's: raising it with the footprint helped the dense brow's
+    precision but cost the sparse beard its recall. Measured on the demo captures at 512 px
+    (benchmarks/README.md, bench_footprint). Finer footprints return ``cfg`` unchanged; coarser
+    ones than :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are adapted as for that footprint.
     """
     if not np.isfinite(footprint_mm) or footprint_mm <= FINE_FOOTPRINT_MM:
         return cfg
-    f = float(footprint_mm)
+    f = min(float(footprint_mm), COARSEST_ADAPTED_FOOTPRINT_MM)
+    if footprint_mm > COARSEST_ADAPTED_FOOTPRINT_MM:
+        log.warning(
+            "a pixel covers %.2f mm at the hair: too coarse to resolve single strands "
+            "(aim for %.2f mm or finer); stage II adapts as for %.2f mm",
+            footprint_mm,
+            FINE_FOOTPRINT_MM,
+            f,
+        )
     tr = cfg.trace_config()
     ms = cfg.mean_shift
     sigma = max(ms.sigma_p_mm, 0.7 * f)
@@ -101,7 +114,6 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float) -> TracingConfig
             tr,
             radius_mm=max(tr.radius_mm, 1.7 * f),
             angle_deg=max(tr.angle_deg, 35.0),
-            min_strand_mm=max(tr.min_strand_mm, 5.0 * f),
         ),
         stitch=dataclasses.replace(
             st,
