@@ -59,6 +59,22 @@ def test_grooms_are_grounded_root_first_and_outside_the_skin(name, skin, query):
     assert np.median(L) > 0.3 * lo and L.max() < 1.6 * hi
 
 
+def test_every_eyebrow_face_is_on_the_front_surface(skin, query):
+    """No brow face hides behind the face (the asset's brow groups reached into the orbit)."""
+    f = area_faces(skin, ("eyebrow_l", "eyebrow_r"))
+    c = skin.triangles()[f].mean(1).astype(np.float64)
+    origins = np.concatenate([c[:, :2], np.full((len(c), 1), 500.0)], 1)
+    t, _, _ = query.cast(origins, np.tile([0.0, 0.0, -1.0], (len(c), 1)))
+    assert np.all((500.0 - t) - c[:, 2] < 3.0)
+    s = make_groom("eyebrow", skin, seed=0, count=600)
+    hit = query.closest(s.roots)
+    assert np.all(
+        np.isin(
+            skin.face_regions[hit.faces], [skin.region_names.index(n) for n in ("eyebrow_l", "eyebrow_r")]
+        )
+    )
+
+
 def test_eyebrow_inner_strands_rise_and_tail_points_down(skin):
     s = make_groom("eyebrow", skin, seed=0, count=1500)
     d = s.tips - s.roots

@@ -132,7 +132,43 @@ def label_regions(head: HeadMesh, part: np.ndarray) -> tuple[np.ndarray, tuple[s
 def _load_full() -> HeadMesh:
     from strandcap.io import read_mesh
 
-    return read_mesh(ASSET)
+    return unlabel_hidden_brows(read_mesh(ASSET))
+
+
+def unlabel_hidden_brows(m: HeadMesh, tolerance_mm: float = 3.0) -> HeadMesh:
+    """``m`` with eyebrow faces that lie behind the face seen from the front (more than
+    ``tolerance_mm`` behind the first surface a ray from +Z meets) relabelled plain skin.
+
+    The asset's eyebrow groups reach into the orbit: 50 faces on the roof of the eye socket,
+    15-27 mm behind the brow, that no camera sees. Brow hair grown there was ground truth no
+    capture could recover (16% of the synthetic eyebrow's strands).
+    """
+    from strandcap.geometry import MeshQuery
+
+    names = list(m.region_names)
+    ids = [names.index(p) for p in ("eyebrow_l", "eyebrow_r") if p in names]
+    brow = np.flatnonzero(np.isin(m.face_regions, ids)) if ids else np.zeros(0, np.int64)
+    if not brow.size:
+        return m
+    c = m.triangles()[brow].mean(1).astype(np.float64)
+    top = float(m.vertices[:, 2].max()) + 100.0
+    origins = np.concatenate([c[:, :2], np.full((len(c), 1), top)], 1)
+    t, _, _ = MeshQuery(m).cast(origins, np.tile([0.0, 0.0, -1.0], (len(c), 1)))
+    behind = (top - t) - c[:, 2]  # how far the face lies behind the first surface in front
+    hidden = brow[np.isfinite(t) & (behind > tolerance_mm)]
+    if not hidden.size:
+        return m
+    regions = m.face_regions.copy()
+    regions[hidden] = names.index("skin")
+    return HeadMesh(
+        m.vertices,
+        m.faces,
+        m.uvs,
+        m.face_uvs,
+        normals=m._normals,  # the asset's own normals, if it has them
+        face_regions=regions,
+        region_names=m.region_names,
+    )
 
 
 def load_head(skin_only: bool = True) -> HeadMesh:
