@@ -319,6 +319,7 @@ def build_report(
     keep = filter_mask(gaussians, f_cfg, q)
 
     parts: list[str] = []
+    depths: dict[int, np.ndarray] = {}  # mesh depth per view, shared by the sections
     stages = summary.get("stages", {})
     total_s = sum(float(r.get("seconds", 0)) for r in stages.values())
     peak = max((float(r.get("peak_rss_mb", 0)) for r in stages.values()), default=0.0)
@@ -386,7 +387,7 @@ def build_report(
         w, h = int(cams.widths[0]), int(cams.heights[0])
         tag = f"{v.name}{' (held out)' if i in held else ''}"
         photo = _resize(v.image[..., :3], w, h)
-        depth = q.depth_map(cap.cameras, i)
+        depth = depths[i] = q.depth_map(cap.cameras, i)
         gauss = _resize(render_gaussians(gaussians, cap.cameras, i, depth, eps, (1, 1, 1)), w, h)
         rec = render_preview(cams, 0, cap.mesh, strands, query=q)
         figs = [
@@ -425,7 +426,7 @@ def build_report(
     parts.append('<h2 id="filtering">Gaussians before and after filtering (stage II)</h2>')
     i = views[0] if views else 0
     v = cap.views[i]
-    depth = q.depth_map(cap.cameras, i)
+    depth = depths[i] if i in depths else q.depth_map(cap.cameras, i)
     factor = min(cfg.scale, cfg.max_side / max(v.width, v.height))
     w, h = int(v.width * factor), int(v.height * factor)
     removed = gaussians.subset(~keep)
