@@ -69,11 +69,12 @@ def _png_uri(img: np.ndarray) -> str:
 
 def scaled_cameras(cameras: Cameras, index: int, factor: float) -> Cameras:
     """Camera ``index`` alone, with its image ``factor`` times larger (same view)."""
-    K = cameras.Ks[index].astype(np.float64).copy()
-    K[:2] *= factor
-    w = int(round(cameras.widths[index] * factor))
-    h = int(round(cameras.heights[index] * factor))
-    return Cameras(cameras.viewmats[index : index + 1], K[None], [w], [h], [cameras.names[index]])
+    one = cameras.subset([index])
+    K = one.Ks.astype(np.float64)
+    K[:, :2] *= factor
+    w = [int(round(one.widths[0] * factor))]
+    h = [int(round(one.heights[0] * factor))]
+    return Cameras(one.viewmats, K, w, h, one.names)
 
 
 def direction_colors(strands: Strands) -> np.ndarray:
@@ -483,7 +484,7 @@ def build_report(
             )
         )
     parts.append('<div class="row">' + "".join(figs) + "</div>")
-    lengths = _strand_lengths(strands)
+    lengths = strands.arc_lengths()
     if len(lengths):
         parts.append(
             '<p class="note">'
@@ -567,14 +568,6 @@ def _iou_psnr(rec: dict) -> str:
     if iou is None:
         return "n/a"
     return f"{iou:.3f} / {psnr:.1f} dB"
-
-
-def _strand_lengths(s: Strands) -> np.ndarray:
-    if not s.n_strands:
-        return np.zeros(0)
-    seg = np.linalg.norm(np.diff(s.points, axis=0), axis=1)
-    cs = np.concatenate([[0.0], np.cumsum(seg)])
-    return cs[s.offsets[1:] - 1] - cs[s.offsets[:-1]]
 
 
 def write_report(run_dir, capture=None, cfg: ReportConfig | None = None) -> Path:
