@@ -292,8 +292,8 @@ def build_report(
     for name in ("summary.json", "config.json", "strands.npz", "gaussians.ply"):
         if not (run_dir / name).exists():
             raise StrandcapError(f"{run_dir / name}: missing; is {run_dir} a finished strandcap run?")
-    summary = json.loads((run_dir / "summary.json").read_text())
-    config = json.loads((run_dir / "config.json").read_text())
+    summary = _read_json(run_dir / "summary.json")
+    config = _read_json(run_dir / "config.json")
     region = summary.get("region", config.get("region", "eyebrow"))
     if capture is None:
         capture = summary.get("capture")
@@ -304,7 +304,7 @@ def build_report(
     gaussians = read_gaussians(run_dir / "gaussians.ply")
     metrics = None
     if (run_dir / "metrics.json").exists():
-        metrics = json.loads((run_dir / "metrics.json").read_text())
+        metrics = _read_json(run_dir / "metrics.json")
     gt = None
     if cap.root and (Path(cap.root) / "gt_strands.npz").exists():
         gt = read_strands(Path(cap.root) / "gt_strands.npz")
@@ -561,6 +561,16 @@ def build_report(
         + "\n".join(parts)
         + "</body></html>\n"
     )
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise StrandcapError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise StrandcapError(f"{path}: expected a JSON object")
+    return data
 
 
 def _iou_psnr(rec: dict) -> str:

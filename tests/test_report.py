@@ -142,3 +142,14 @@ def test_report_of_a_folder_that_is_no_run_fails_cleanly(tmp_path):
     assert r.returncode == 1
     assert "summary.json" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "report.html").exists()
+
+
+def test_report_of_a_run_with_a_corrupt_summary_fails_cleanly(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run / "run", run)
+    (run / "summary.json").write_text("{ not json")
+    before = (run / "report.html").read_bytes()
+    r = _run_cli("report", run)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "summary.json" in r.stderr and "not readable JSON" in r.stderr
+    assert (run / "report.html").read_bytes() == before  # the old report is left as it was
