@@ -296,7 +296,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             t = time.perf_counter()
             if progress:
                 progress("report", "report.html")
-            write_report(out, cap)
+            write_report(out, cap, query=q)  # the run's mesh query, not a second one
             run.summary["report_seconds"] = round(time.perf_counter() - t, 2)
             run.write_summary()
         return run.summary

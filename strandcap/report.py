@@ -261,16 +261,16 @@ def _table(header: list[str], rows: list[list], left: int = 1) -> str:
     return "".join(out) + "</table>"
 
 
-def _pick_views(n_views: int, holdout_every: int, count: int) -> list[int]:
-    held = [i for i in range(n_views) if holdout_every and i % holdout_every == 0]
-    rest = [i for i in range(n_views) if i not in held]
-    return (held + rest)[: max(count, 0)]
+def _pick_views(n_views: int, held: set[int], count: int) -> list[int]:
+    """Up to ``count`` view indices, the held-out ones first."""
+    return (sorted(held) + [i for i in range(n_views) if i not in held])[: max(count, 0)]
 
 
 def build_report(
     run_dir,
     capture=None,
     cfg: ReportConfig | None = None,
+    query=None,
 ) -> str:
     """The report page of the run folder ``run_dir`` as an HTML string.
 
@@ -279,6 +279,7 @@ def build_report(
         capture: the capture (a :class:`~strandcap.core.Capture` or its folder); default the
             folder recorded in ``run_dir/summary.json``.
         cfg: what to show.
+        query: a :class:`~strandcap.geometry.MeshQuery` of the capture's mesh, if one exists.
     """
     from strandcap.geometry import MeshQuery
     from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands
@@ -309,12 +310,12 @@ def build_report(
     if cap.root and (Path(cap.root) / "gt_strands.npz").exists():
         gt = read_strands(Path(cap.root) / "gt_strands.npz")
 
-    q = MeshQuery(cap.mesh)
+    q = query or MeshQuery(cap.mesh)
     g_cfg = config.get("gaussians") or {}
     holdout = int(g_cfg.get("holdout_every", 8) or 0)
     eps = float(g_cfg.get("gate_eps_mm", 3.0))
-    views = _pick_views(len(cap.views), holdout, cfg.views)
     held = {i for i in range(len(cap.views)) if holdout and i % holdout == 0}
+    views = _pick_views(len(cap.views), held, cfg.views)
     f_raw = (config.get("tracing") or {}).get("filter") or {}
     f_cfg = FilterConfig(**{k: v for k, v in f_raw.items() if k in FilterConfig.__dataclass_fields__})
     keep = filter_mask(gaussians, f_cfg, q)
@@ -580,11 +581,11 @@ def _iou_psnr(rec: dict) -> str:
     return f"{iou:.3f} / {psnr:.1f} dB"
 
 
-def write_report(run_dir, capture=None, cfg: ReportConfig | None = None) -> Path:
+def write_report(run_dir, capture=None, cfg: ReportConfig | None = None, query=None) -> Path:
     """Build the report of ``run_dir`` and write it atomically to ``run_dir/report.html``."""
     from strandcap.io.atomic import write_text_atomic
 
-    page = build_report(run_dir, capture, cfg)
+    page = build_report(run_dir, capture, cfg, query)
     path = Path(run_dir) / "report.html"
     write_text_atomic(path, page)
     log.info("report: %s (%.1f MB)", path, len(page) / 1e6)
