@@ -153,3 +153,25 @@ def test_report_of_a_run_with_a_corrupt_summary_fails_cleanly(tiny_run, tmp_path
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "summary.json" in r.stderr and "not readable JSON" in r.stderr
     assert (run / "report.html").read_bytes() == before  # the old report is left as it was
+
+
+def test_batched_strand_lines_match_one_opencv_call_per_segment():
+    import cv2
+
+    from strandcap.render.preview import _draw_segments
+
+    rng = np.random.default_rng(1)
+    pa = rng.uniform(0, 64, (500, 2))
+    pb = pa + rng.normal(0, 4, (500, 2))
+    cols = rng.choice([0.0, 0.5, 1.0], (500, 3))  # a few distinct colours, interleaved
+    fast = np.full((64, 64, 3), 255, np.uint8)
+    _draw_segments(fast, pa, pb, cols, 1)
+    ref = np.full((64, 64, 3), 255, np.uint8)
+    key = (np.round(cols[:, ::-1] * 255).astype(int) * [1 << 16, 1 << 8, 1]).sum(1)
+    order = np.argsort(key, kind="stable")
+    for k in order:
+        c = tuple(int(x) for x in np.round(cols[k, ::-1] * 255))
+        p0 = tuple(int(v) for v in np.round(pa[k] * 16))
+        p1 = tuple(int(v) for v in np.round(pb[k] * 16))
+        cv2.line(ref, p0, p1, c, 1, cv2.LINE_AA, 4)
+    assert np.array_equal(fast, ref)

@@ -67,3 +67,19 @@ def test_overlap_merge_fuses_strands_that_trace_the_same_hair():
     assert s.arc_lengths()[0] == pytest.approx(full, rel=0.05)
     x = s.strand(0)[:, 0]
     assert np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0)
+
+
+def test_candidate_pairs_match_all_pairs_and_stay_bounded():
+    from scipy.spatial import cKDTree
+
+    from strandcap.stages.tracing.stitching import _candidate_pairs
+
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(0, 10, (400, 3))
+    ref = {tuple(p) for p in cKDTree(pos).query_pairs(1.5, output_type="ndarray").tolist()}
+    i, j = _candidate_pairs(pos, 1.5, k=400)
+    assert set(zip(i.tolist(), j.tolist(), strict=True)) == ref
+    # a crowd: every end within the gap of every other; candidates stay O(N k), not O(N^2)
+    crowd = rng.uniform(0, 0.1, (2000, 3))
+    i, j = _candidate_pairs(crowd, 1.0, k=8)
+    assert np.all(i < j) and len(i) <= 2000 * 8

@@ -30,8 +30,6 @@ def render_preview(
         strand_colors: ``(S, 3)`` RGB per strand (default dark brown).
         query: an existing :class:`~strandcap.geometry.MeshQuery` for ``mesh`` (reused if given).
     """
-    import cv2
-
     from strandcap.geometry import MeshQuery
 
     h, w = int(cameras.heights[cam]), int(cameras.widths[cam])
@@ -71,11 +69,27 @@ def render_preview(
         else:
             cols = np.asarray(strand_colors, np.float64)
         canvas = (img[:, :, ::-1] * 255).astype(np.uint8).copy()
-        shift = 4  # sub-pixel line end points
-        pa = np.round(uv[a] * (1 << shift)).astype(np.int64)
-        pb = np.round(uv[b] * (1 << shift)).astype(np.int64)
-        for k in np.flatnonzero(vis):  # previews only: one OpenCV call per visible segment
-            c = tuple(int(x) for x in (cols[sid[k], ::-1] * 255))
-            cv2.line(canvas, tuple(pa[k]), tuple(pb[k]), c, line_width, cv2.LINE_AA, shift)
+        _draw_segments(canvas, uv[a[vis]], uv[b[vis]], cols[sid[vis]], line_width)
         img = canvas[:, :, ::-1].astype(np.float32) / 255.0
     return img
+
+
+def _draw_segments(
+    canvas: np.ndarray, pa: np.ndarray, pb: np.ndarray, colors: np.ndarray, width: int
+) -> None:
+    """Anti-aliased lines ``pa[k] -> pb[k]`` (pixels, ``(K, 2)``) in ``colors`` (``(K, 3)`` RGB in
+    [0, 1]) onto the BGR uint8 ``canvas``, in place: one OpenCV call per distinct 8-bit colour
+    (every segment of that colour at once), so tens of thousands of strands draw in a blink."""
+    import cv2
+
+    if not len(pa):
+        return
+    shift = 4  # sub-pixel line end points
+    seg = np.round(np.stack([pa, pb], 1) * (1 << shift)).astype(np.int32)  # (K, 2, 2)
+    bgr = np.clip(np.round(np.asarray(colors)[:, ::-1] * 255), 0, 255).astype(np.int64)
+    key = (bgr[:, 0] << 16) | (bgr[:, 1] << 8) | bgr[:, 2]
+    order = np.argsort(key, kind="stable")
+    uniq, start = np.unique(key[order], return_index=True)
+    for c, lo, hi in zip(uniq.tolist(), start.tolist(), [*start[1:].tolist(), len(order)], strict=True):
+        colour = ((c >> 16) & 255, (c >> 8) & 255, c & 255)
+        cv2.polylines(canvas, seg[order[lo:hi]], False, colour, width, cv2.LINE_AA, shift)

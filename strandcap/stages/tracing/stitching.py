@@ -39,6 +39,9 @@ class StitchConfig:
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
+        max_candidates: each end considers at most this many nearest ends within link_mm
+            (chosen: bounds memory at O(ends x candidates) however wide the gap; a crowd of
+            more ends than this within one gap cannot be told apart by geometry anyway).
     """
 
     link_mm: float = 1.2
@@ -50,6 +53,7 @@ class StitchConfig:
     enclosed_fraction: float = 0.9
     min_overlap_points: int = 3
     min_change_fraction: float = 1e-3
+    max_candidates: int = 16
 
 
 def end_tangents(s: Strands, tangent_mm: float):
@@ -74,6 +78,21 @@ def end_tangents(s: Strands, tangent_mm: float):
     return heads, tails
 
 
+def _candidate_pairs(pos: np.ndarray, radius: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unordered pairs ``(i < j)`` of ``pos`` (N, 3) within ``radius`` where ``j`` is among the
+    ``k`` nearest of ``i`` or ``i`` among those of ``j``; memory O(N k), unlike all pairs."""
+    if len(pos) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    kk = min(k + 1, len(pos))  # the point itself comes first
+    d, j = cKDTree(pos).query(pos, k=kk, distance_upper_bound=radius, workers=-1)
+    i = np.broadcast_to(np.arange(len(pos))[:, None], j.shape)
+    ok = np.isfinite(d) & (j != i)
+    i, j = i[ok], j[ok]
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    key = np.unique(lo * len(pos) + hi)
+    return key // len(pos), key % len(pos)
+
+
 def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     """One TipLink round: ``(stitched strands, number of links made)``."""
     multi = s.counts >= 2
@@ -88,11 +107,10 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     out[0::2], out[1::2] = head_t, tail_t
     valid = np.repeat(multi, 2)
     idx = np.flatnonzero(valid)
-    tree = cKDTree(pos[idx])
-    pairs = tree.query_pairs(cfg.link_mm, output_type="ndarray")
-    if not len(pairs):
+    a, b = _candidate_pairs(pos[idx], cfg.link_mm, cfg.max_candidates)
+    if not len(a):
         return s, 0
-    a, b = idx[pairs[:, 0]], idx[pairs[:, 1]]
+    a, b = idx[a], idx[b]
     keep = (a // 2) != (b // 2)
     a, b = a[keep], b[keep]
     cos_max = np.cos(np.radians(cfg.angle_deg))
