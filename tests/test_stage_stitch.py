@@ -69,17 +69,17 @@ def test_overlap_merge_fuses_strands_that_trace_the_same_hair():
     assert np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0)
 
 
-def test_candidate_pairs_match_all_pairs_and_stay_bounded():
-    from scipy.spatial import cKDTree
-
-    from strandcap.stages.tracing.stitching import _candidate_pairs
+def test_cone_candidates_match_all_pairs_then_tests():
+    from strandcap.stages.tracing.stitching import link_candidates, link_candidates_reference
 
     rng = np.random.default_rng(3)
-    pos = rng.uniform(0, 10, (400, 3))
-    ref = {tuple(p) for p in cKDTree(pos).query_pairs(1.5, output_type="ndarray").tolist()}
-    i, j = _candidate_pairs(pos, 1.5, k=400)
-    assert set(zip(i.tolist(), j.tolist(), strict=True)) == ref
-    # a crowd: every end within the gap of every other; candidates stay O(N k), not O(N^2)
-    crowd = rng.uniform(0, 0.1, (2000, 3))
-    i, j = _candidate_pairs(crowd, 1.0, k=8)
-    assert np.all(i < j) and len(i) <= 2000 * 8
+    pos = rng.uniform(0, 6, (3000, 3))
+    out = rng.normal(size=(3000, 3))
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    pos[:50] = pos[50:100]  # coincident ends pass every test
+    for angle in (30.0, 40.0, 75.0):  # narrow cones (shifted ball) and wide ones (plain ball)
+        ref = set(zip(*(x.tolist() for x in link_candidates_reference(pos, out, 1.5, angle)), strict=True))
+        got = link_candidates(pos, out, 1.5, angle, chunk=256)
+        assert np.all(got[0] < got[1])
+        assert set(zip(got[0].tolist(), got[1].tolist(), strict=True)) == ref
+        assert len(ref) > 50

@@ -39,9 +39,6 @@ class StitchConfig:
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
-        max_candidates: each end considers at most this many nearest ends within link_mm
-            (chosen: bounds memory at O(ends x candidates) however wide the gap; a crowd of
-            more ends than this within one gap cannot be told apart by geometry anyway).
     """
 
     link_mm: float = 1.2
@@ -53,7 +50,6 @@ class StitchConfig:
     enclosed_fraction: float = 0.9
     min_overlap_points: int = 3
     min_change_fraction: float = 1e-3
-    max_candidates: int = 16
 
 
 def end_tangents(s: Strands, tangent_mm: float):
@@ -78,19 +74,74 @@ def end_tangents(s: Strands, tangent_mm: float):
     return heads, tails
 
 
-def _candidate_pairs(pos: np.ndarray, radius: float, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Unordered pairs ``(i < j)`` of ``pos`` (N, 3) within ``radius`` where ``j`` is among the
-    ``k`` nearest of ``i`` or ``i`` among those of ``j``; memory O(N k), unlike all pairs."""
-    if len(pos) < 2:
+def link_candidates(
+    pos: np.ndarray,  # [E, 3] end positions
+    out: np.ndarray,  # [E, 3] outward unit tangents
+    link_mm: float,
+    angle_deg: float,
+    chunk: int = 1 << 14,
+) -> tuple[np.ndarray, np.ndarray]:
+    """End pairs ``(a < b)`` a TipLink may join: within ``link_mm``, the gap within
+    ``angle_deg`` of both outward tangents (the strands run into each other) and the tangents
+    within ``angle_deg`` of anti-parallel.
+
+    Each end looks only inside the smallest ball enclosing its cone (apex at the end, axis
+    along its tangent, half-angle ``angle_deg``, length ``link_mm``), and the ends are taken
+    in chunks with the tests applied at once, so memory follows the surviving pairs, not all
+    pairs within the gap (an 8 mm gap over a dense brow held 20 GB of those)."""
+    e = len(pos)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if e < 2:
+        return empty
+    cos_max = np.cos(np.radians(angle_deg))
+    if cos_max > 0.5:  # the ball through the apex and the cone's rim
+        shift = radius = link_mm / (2.0 * cos_max)
+    else:  # wide cones: the whole ball around the end is smaller
+        shift, radius = 0.0, link_mm
+    tree = cKDTree(pos)
+    found_a, found_b = [], []
+    for lo in range(0, e, chunk):
+        hi = min(lo + chunk, e)
+        centers = pos[lo:hi] + shift * out[lo:hi]
+        hits = tree.query_ball_point(centers, radius * (1 + 1e-9) + 1e-9, workers=-1)
+        cnt = np.fromiter((len(h) for h in hits), np.int64, hi - lo)
+        if not cnt.sum():
+            continue
+        a = np.repeat(np.arange(lo, hi), cnt)
+        b = np.fromiter((j for h in hits for j in h), np.int64, int(cnt.sum()))
+        # each valid pair lies in both ends' cones, so it is found from both: keep a < b
+        ok = a < b
+        a, b = a[ok], b[ok]
+        gap = pos[b] - pos[a]
+        dist = np.linalg.norm(gap, axis=1)
+        g = gap / np.maximum(dist, 1e-12)[:, None]
+        anti = -np.sum(out[a] * out[b], 1)
+        along_a = np.where(dist > 1e-9, np.sum(g * out[a], 1), 1.0)
+        along_b = np.where(dist > 1e-9, -np.sum(g * out[b], 1), 1.0)
+        ok = (dist <= link_mm) & (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
+        found_a.append(a[ok])
+        found_b.append(b[ok])
+    if not found_a:
+        return empty
+    return np.concatenate(found_a), np.concatenate(found_b)
+
+
+def link_candidates_reference(pos, out, link_mm, angle_deg) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs within ``link_mm`` (``cKDTree.query_pairs``), then the tests of
+    :func:`link_candidates`: the plain version it is tested against."""
+    pairs = cKDTree(pos).query_pairs(link_mm, output_type="ndarray")
+    if not len(pairs):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    kk = min(k + 1, len(pos))  # the point itself comes first
-    d, j = cKDTree(pos).query(pos, k=kk, distance_upper_bound=radius, workers=-1)
-    i = np.broadcast_to(np.arange(len(pos))[:, None], j.shape)
-    ok = np.isfinite(d) & (j != i)
-    i, j = i[ok], j[ok]
-    lo, hi = np.minimum(i, j), np.maximum(i, j)
-    key = np.unique(lo * len(pos) + hi)
-    return key // len(pos), key % len(pos)
+    a, b = pairs[:, 0], pairs[:, 1]
+    cos_max = np.cos(np.radians(angle_deg))
+    gap = pos[b] - pos[a]
+    dist = np.linalg.norm(gap, axis=1)
+    g = gap / np.maximum(dist, 1e-12)[:, None]
+    anti = -np.sum(out[a] * out[b], 1)
+    along_a = np.where(dist > 1e-9, np.sum(g * out[a], 1), 1.0)
+    along_b = np.where(dist > 1e-9, -np.sum(g * out[b], 1), 1.0)
+    ok = (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
+    return a[ok], b[ok]
 
 
 def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
@@ -107,23 +158,17 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     out[0::2], out[1::2] = head_t, tail_t
     valid = np.repeat(multi, 2)
     idx = np.flatnonzero(valid)
-    a, b = _candidate_pairs(pos[idx], cfg.link_mm, cfg.max_candidates)
-    if not len(a):
-        return s, 0
+    a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, cfg.angle_deg)
     a, b = idx[a], idx[b]
     keep = (a // 2) != (b // 2)
     a, b = a[keep], b[keep]
-    cos_max = np.cos(np.radians(cfg.angle_deg))
-    gap = pos[b] - pos[a]
-    dist = np.linalg.norm(gap, axis=1)
-    g = gap / np.maximum(dist, 1e-12)[:, None]
-    anti = -np.sum(out[a] * out[b], 1)  # 1 when the strands continue each other
-    along_a = np.where(dist > 1e-9, np.sum(g * out[a], 1), 1.0)
-    along_b = np.where(dist > 1e-9, -np.sum(g * out[b], 1), 1.0)
-    ok = (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
-    a, b, dist, anti = a[ok], b[ok], dist[ok], anti[ok]
     if not len(a):
         return s, 0
+    # a fixed pair order, so ties in the score break the same way on every run
+    order = np.lexsort((b, a))
+    a, b = a[order], b[order]
+    dist = np.linalg.norm(pos[b] - pos[a], axis=1)
+    anti = -np.sum(out[a] * out[b], 1)  # 1 when the strands continue each other
     score = dist / cfg.link_mm + (1.0 - anti)
     order = np.argsort(score, kind="stable")
     partner = np.full(2 * n, -1)
