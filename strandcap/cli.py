@@ -397,7 +397,7 @@ def _stage_progress(iterations: int):
             if "gaussians" in bars:
                 bars.pop("gaussians").close()
             if stage not in bars:
-                bars[stage] = progress(total=6, desc="stages II+III strands", unit="step", delay=0.0)
+                bars[stage] = progress(total=7, desc="stages II+III strands", unit="step", delay=0.0)
             bars[stage].update(1)
             bars[stage].set_postfix_str(f"{name}: {what}")
         elif stage == "report":

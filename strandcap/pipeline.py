@@ -233,7 +233,8 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px
 
         footprint = footprint_mm_per_px(g, cap.cameras)
-        tracing = adapt_to_footprint(cfg.tracing, footprint) if cfg.adapt_tracing else cfg.tracing
+        reoriented = cfg.tracing.reorient.enabled  # the run always has the maps
+        tracing = adapt_to_footprint(cfg.tracing, footprint, reoriented) if cfg.adapt_tracing else cfg.tracing
         if tracing is not cfg.tracing:
             log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)
             cfg = dataclasses.replace(cfg, tracing=tracing)
@@ -254,7 +255,18 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
                 if progress:
                     progress("strands", (name, what))
 
-            s = trace_gaussians(g, cap.mesh, cfg.tracing, q, on_step=on_step)
+            evidence = None
+            if cfg.tracing.reorient.enabled:
+                from strandcap.stages.tracing import OrientationEvidence
+
+                evidence = OrientationEvidence(
+                    cap.cameras,
+                    [angle for angle, _ in ori],
+                    [conf for _, conf in ori],
+                    [v.mattes.get(cfg.region) for v in cap.views],
+                    [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
+                )
+            s = trace_gaussians(g, cap.mesh, cfg.tracing, q, on_step=on_step, evidence=evidence)
             t3 = time.perf_counter()
             s = ground(s, cap.mesh, cap.gravity, cfg.grounding, q)
             on_step("ground", time.perf_counter() - t3, f"{int(s.grounded.sum())} of {s.n_strands} grounded")

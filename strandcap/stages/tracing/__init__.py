@@ -1,6 +1,7 @@
 """Stage II: from Gaussians to strands (paper section 3.2): filtering, needle splitting and
-opacity-weighted mean-shift (II.1), crossing-aware Euler tracing (II.2) and TipLink stitching
-(II.3: EnclosedPrune, TipLink, OverlapMerge)."""
+opacity-weighted mean-shift (II.1), with directions re-triangulated from the orientation maps
+when they are given (II.0, strandcap's addition for coarse pixel footprints), crossing-aware
+Euler tracing (II.2) and TipLink stitching (II.3: EnclosedPrune, TipLink, OverlapMerge)."""
 
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
@@ -18,6 +19,13 @@ from strandcap.stages.tracing.pipeline import (
     footprint_mm_per_px,
     trace_gaussians,
 )
+from strandcap.stages.tracing.reorient import (
+    OrientationEvidence,
+    ReorientConfig,
+    reorient,
+    reorient_gaussians,
+    reorient_reference,
+)
 from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
 
 __all__ = [
@@ -29,6 +37,11 @@ __all__ = [
     "TraceConfig",
     "MeanShiftConfig",
     "OrientedPoints",
+    "OrientationEvidence",
+    "ReorientConfig",
+    "reorient",
+    "reorient_gaussians",
+    "reorient_reference",
     "effective_rank",
     "enclosed_prune",
     "overlap_merge",

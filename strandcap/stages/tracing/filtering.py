@@ -101,10 +101,14 @@ class OrientedPoints:
         return len(self.points)
 
 
-def split_needles(g: GaussianSet, cfg: FilterConfig) -> OrientedPoints:
+def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = None) -> OrientedPoints:
     """Resample every Gaussian along its principal axis every ``split_spacing_mm`` over
-    +-``split_extent_sigma`` sigmas (at least one point, at the centre)."""
-    axes = g.principal_axes()
+    +-``split_extent_sigma`` sigmas of its largest scale (at least one point, at the centre).
+
+    ``axes`` ``(N, 3)`` unit directions replace the principal axes (stage II.0's
+    multi-view directions); the extent stays the largest scale's, the Gaussian's evidence of
+    how far its hair runs."""
+    axes = g.principal_axes() if axes is None else np.asarray(axes, np.float64)
     sigma = np.exp(g.log_scales.max(1).astype(np.float64))
     half = cfg.split_extent_sigma * sigma
     n = np.floor(2 * half / cfg.split_spacing_mm + 1e-6).astype(np.int64) + 1

@@ -24,6 +24,7 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
+from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
 from strandcap.stages.tracing.stitching import StitchConfig, stitch
 
 log = logging.getLogger(__name__)
@@ -39,6 +40,8 @@ class TracingConfig:
     Attributes:
         region: hair region whose tracing preset applies (eyelash: 0.1 mm steps).
         filter: opacity / effective-rank / inside-mesh filtering and needle splitting.
+        reorient: directions of the kept Gaussians re-triangulated from the orientation maps
+            (strandcap's step II.0, used when the maps are given; ``reorient.py``).
         mean_shift: opacity-weighted mean-shift consolidation.
         trace: Euler tracing; None takes ``TRACE_PRESETS[region]``.
         stitch: EnclosedPrune / TipLink / OverlapMerge rounds.
@@ -46,6 +49,7 @@ class TracingConfig:
 
     region: str = "beard"
     filter: FilterConfig = field(default_factory=FilterConfig)
+    reorient: ReorientConfig = field(default_factory=ReorientConfig)
     mean_shift: MeanShiftConfig = field(default_factory=MeanShiftConfig)
     trace: TraceConfig | None = None
     stitch: StitchConfig = field(default_factory=StitchConfig)
@@ -78,18 +82,22 @@ def footprint_mm_per_px(g: GaussianSet, cameras: Cameras) -> float:
     return float(np.median(per_view)) if per_view else float("nan")
 
 
-def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float) -> TracingConfig:
+def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool = True) -> TracingConfig:
     """Stage II parameters for Gaussians fitted to images whose pixel covers ``footprint_mm``.
 
     Stage I positions are only as sharp as a pixel: once a pixel spans several hairs
     (footprint above :data:`FINE_FOOTPRINT_MM`), the spatial scales grow with it (never below
-    the preset): mean-shift bandwidth 0.7 px (search radius twice that), tracing radius 1.7 px,
-    stitch gap 10 px with end tangents over 3.4 px; angular tolerances widen (tracing 35 deg,
-    stitching 40 deg) and the needle test admits flatter Gaussians (erank 2.2). The minimum
-    strand length stays the preset's: raising it with the footprint helped the dense brow's
-    precision but cost the sparse beard its recall. Measured on the demo captures at 512 px
-    (benchmarks/README.md, bench_footprint). Finer footprints return ``cfg`` unchanged; coarser
-    ones than :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are adapted as for that footprint.
+    the preset): tracing radius 1.7 px, stitch gap 10 px with end tangents over 3.4 px;
+    angular tolerances widen (tracing 35 deg, stitching 40 deg) and the needle test admits
+    flatter Gaussians (erank 2.2). The mean-shift bandwidth grows to 0.7 px (search radius
+    twice that) only when the directions are the Gaussians' own (``reoriented`` False): their
+    axes scatter at such footprints, and a wide kernel averages that out; directions
+    triangulated from the maps (step II.0) are sharp enough for the paper's bandwidth, which
+    keeps neighbouring hairs apart. The minimum strand length stays the preset's: raising it
+    with the footprint helped the dense brow's precision but cost the sparse beard its recall.
+    Measured on the demo captures at 512 px (benchmarks/README.md, bench_footprint). Finer
+    footprints return ``cfg`` unchanged; coarser ones than
+    :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are adapted as for that footprint.
     """
     if not np.isfinite(footprint_mm) or footprint_mm <= FINE_FOOTPRINT_MM:
         return cfg
@@ -104,7 +112,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float) -> TracingConfig
         )
     tr = cfg.trace_config()
     ms = cfg.mean_shift
-    sigma = max(ms.sigma_p_mm, 0.7 * f)
+    sigma = ms.sigma_p_mm if reoriented else max(ms.sigma_p_mm, 0.7 * f)
     st = cfg.stitch
     return dataclasses.replace(
         cfg,
@@ -130,6 +138,7 @@ def trace_gaussians(
     cfg: TracingConfig | None = None,
     query=None,
     on_step: StepCallback | None = None,
+    evidence: OrientationEvidence | None = None,
 ) -> Strands:
     """Strands (ungrounded, arbitrary point order) from stage-I Gaussians (mm).
 
@@ -139,6 +148,8 @@ def trace_gaussians(
         cfg: stage II configuration.
         query: a prebuilt ``MeshQuery`` of ``mesh``.
         on_step: called after each step with its name, seconds and a short summary.
+        evidence: orientation maps and cameras for step II.0 (skipped when None or when
+            ``cfg.reorient.enabled`` is False).
     """
     cfg = cfg or TracingConfig()
     tcfg = cfg.trace_config()
@@ -158,7 +169,12 @@ def trace_gaussians(
 
     keep = filter_mask(g, cfg.filter, query)
     done("filter", f"{int(keep.sum())} of {len(g)} Gaussians kept")
-    pts = split_needles(g.subset(keep), cfg.filter)
+    kept = g.subset(keep)
+    axes = None
+    if evidence is not None and cfg.reorient.enabled and len(kept):
+        axes, used = reorient_gaussians(kept, evidence, cfg.reorient)
+        done("reorient", f"{int(used.sum())} of {len(kept)} directions from {len(evidence.cameras)} views")
+    pts = split_needles(kept, cfg.filter, axes)
     done("split", f"{len(pts)} points")
     pts = mean_shift(pts, cfg.mean_shift)
     done("mean-shift", f"{len(pts)} points consolidated")
