@@ -1,5 +1,7 @@
-"""Stage II at a coarse pixel footprint: the paper's parameters against the footprint-adapted
-ones (`strandcap.stages.tracing.adapt_to_footprint`), side by side on one stage I result.
+"""Stage II at a coarse pixel footprint, side by side on one stage I result: the paper's
+parameters, the footprint-adapted ones (`strandcap.stages.tracing.adapt_to_footprint`) on the
+Gaussians' own axes, and adapted with the directions triangulated from the run's orientation
+maps (step II.0, `strandcap.stages.tracing.reorient`; what `reconstruct` does).
 
     .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow]
 
@@ -21,7 +23,9 @@ from strandcap.eval import evaluate  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
 from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
+from strandcap.stages.orientation import load_orientations  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
+    OrientationEvidence,
     TracingConfig,
     adapt_to_footprint,
     footprint_mm_per_px,
@@ -40,20 +44,34 @@ def main() -> None:
     cap = load_capture(a.capture, CaptureOptions(regions=(a.region,)))
     q = MeshQuery(cap.mesh)
     f = footprint_mm_per_px(g, cap.cameras)
+    maps = [load_orientations(a.run / "orientation" / f"{v.name}.npz") for v in cap.views]
+    evidence = OrientationEvidence(
+        cap.cameras,
+        [m.angle for m in maps],
+        [m.confidence for m in maps],
+        [v.mattes.get(a.region) for v in cap.views],
+        [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
+    )
     paper = TracingConfig(region=a.region)
+    arms = (
+        ("paper parameters", paper, None),
+        ("footprint-adapted, own axes", adapt_to_footprint(paper, f, reoriented=False), None),
+        ("footprint-adapted, directions from the maps", adapt_to_footprint(paper, f), evidence),
+    )
     rows = []
-    for name, cfg in (("paper parameters", paper), ("footprint-adapted", adapt_to_footprint(paper, f))):
+    for name, cfg, ev_in in arms:
         t = time.perf_counter()
-        s = ground(
-            trace_gaussians(g, cap.mesh, cfg, q), cap.mesh, cap.gravity, GroundingConfig(region=a.region), q
-        )
+        traced = trace_gaussians(g, cap.mesh, cfg, q, evidence=ev_in)
+        s = ground(traced, cap.mesh, cap.gravity, GroundingConfig(region=a.region), q)
         sec = time.perf_counter() - t
         ev = evaluate(s, gt, region=a.region)
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
         rows.append(
             {
                 "benchmark": f"{name}: F1/SC at the 3 thresholds",
-                "value": f"{cells}; {s.n_strands} strands, W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
+                "value": f"{cells}; {s.n_strands} strands ({gt.n_strands} GT), total length "
+                f"{s.arc_lengths().sum() / 1e3:.1f} m ({gt.arc_lengths().sum() / 1e3:.1f} m GT), "
+                f"W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
             }
         )
     report(

@@ -148,8 +148,9 @@ def trace_gaussians(
         cfg: stage II configuration.
         query: a prebuilt ``MeshQuery`` of ``mesh``.
         on_step: called after each step with its name, seconds and a short summary.
-        evidence: orientation maps and cameras for step II.0 (skipped when None or when
-            ``cfg.reorient.enabled`` is False).
+        evidence: orientation maps and cameras for step II.0 (skipped when None, when
+            ``cfg.reorient.enabled`` is False, or at footprints of at most
+            ``cfg.reorient.min_footprint_mm``).
     """
     cfg = cfg or TracingConfig()
     tcfg = cfg.trace_config()
@@ -172,8 +173,12 @@ def trace_gaussians(
     kept = g.subset(keep)
     axes = None
     if evidence is not None and cfg.reorient.enabled and len(kept):
-        axes, used = reorient_gaussians(kept, evidence, cfg.reorient)
-        done("reorient", f"{int(used.sum())} of {len(kept)} directions from {len(evidence.cameras)} views")
+        footprint = footprint_mm_per_px(kept, evidence.cameras)
+        if not footprint <= cfg.reorient.min_footprint_mm:  # NaN (nothing in view) re-estimates
+            axes, used = reorient_gaussians(kept, evidence, cfg.reorient)
+            done("reorient", f"{int(used.sum())} of {len(kept)} directions from the maps")
+        else:
+            done("reorient", f"skipped: {footprint:.3f} mm pixels resolve single hairs")
     pts = split_needles(kept, cfg.filter, axes)
     done("split", f"{len(pts)} points")
     pts = mean_shift(pts, cfg.mean_shift)

@@ -57,6 +57,9 @@ class ReorientConfig:
         enabled: re-estimate directions when orientation maps are given (the reconstruct
             pipeline gives them; ``strandcap trace`` on a bare PLY has none and skips this).
             Chosen on: the paper has no such step, but its captures resolve single hairs.
+        min_footprint_mm: re-estimate only when a pixel covers more than this at the hair
+            (mm; 0 = always). Finer captures resolve single hairs, and there stage I's own
+            axes (aligned by its orientation loss) are at least as good as the maps' ~10 deg.
         min_views: fewest useful views for a re-estimate (two planes pin a line; 3 chosen so
             one wrong view cannot decide it).
         min_confidence: skip pixels whose confidence is below this fraction of the view's
@@ -71,6 +74,7 @@ class ReorientConfig:
     """
 
     enabled: bool = True
+    min_footprint_mm: float = 0.15
     min_views: int = 3
     min_confidence: float = 0.25
     min_matte: float = 0.5

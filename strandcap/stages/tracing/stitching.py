@@ -35,7 +35,8 @@ class StitchConfig:
         min_overlap_points: OverlapMerge fuses two strands whose ends run together over at
             least this many points.
         min_change_fraction: stop early once a round changes fewer than this fraction of the
-            strands (later rounds only touch a handful and cost as much as the first).
+            strands (later rounds only touch a handful and cost as much as the first; on the
+            eyebrow demo 0.01 instead of 0.001 gave the same F1/SC in a third of the time).
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
@@ -49,7 +50,7 @@ class StitchConfig:
     enclosed_deg: float = 20.0
     enclosed_fraction: float = 0.9
     min_overlap_points: int = 3
-    min_change_fraction: float = 1e-3
+    min_change_fraction: float = 0.01
 
 
 def end_tangents(s: Strands, tangent_mm: float):
