@@ -113,13 +113,7 @@ def link_candidates(
         # each valid pair lies in both ends' cones, so it is found from both: keep a < b
         ok = a < b
         a, b = a[ok], b[ok]
-        gap = pos[b] - pos[a]
-        dist = np.linalg.norm(gap, axis=1)
-        g = gap / np.maximum(dist, 1e-12)[:, None]
-        anti = -np.sum(out[a] * out[b], 1)
-        along_a = np.where(dist > 1e-9, np.sum(g * out[a], 1), 1.0)
-        along_b = np.where(dist > 1e-9, -np.sum(g * out[b], 1), 1.0)
-        ok = (dist <= link_mm) & (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
+        ok = _links_continue(pos, out, a, b, link_mm, cos_max)
         found_a.append(a[ok])
         found_b.append(b[ok])
     if not found_a:
@@ -134,15 +128,20 @@ def link_candidates_reference(pos, out, link_mm, angle_deg) -> tuple[np.ndarray,
     if not len(pairs):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     a, b = pairs[:, 0], pairs[:, 1]
-    cos_max = np.cos(np.radians(angle_deg))
+    ok = _links_continue(pos, out, a, b, link_mm, np.cos(np.radians(angle_deg)))
+    return a[ok], b[ok]
+
+
+def _links_continue(pos, out, a, b, link_mm: float, cos_max: float) -> np.ndarray:
+    """Which end pairs ``(a, b)`` may link: gap within ``link_mm``, tangents anti-parallel and
+    the gap along both outward tangents, each within ``arccos(cos_max)``."""
     gap = pos[b] - pos[a]
     dist = np.linalg.norm(gap, axis=1)
     g = gap / np.maximum(dist, 1e-12)[:, None]
-    anti = -np.sum(out[a] * out[b], 1)
+    anti = -np.sum(out[a] * out[b], 1)  # 1 when the strands continue each other
     along_a = np.where(dist > 1e-9, np.sum(g * out[a], 1), 1.0)
     along_b = np.where(dist > 1e-9, -np.sum(g * out[b], 1), 1.0)
-    ok = (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
-    return a[ok], b[ok]
+    return (dist <= link_mm) & (anti > cos_max) & (along_a > cos_max) & (along_b > cos_max)
 
 
 def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
