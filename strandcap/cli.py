@@ -578,6 +578,25 @@ def report(
     _guard(run)
 
 
+def _capture_orientation_evidence(cap, folder: Path, region: str):
+    """Step II.0's input from a capture's ``orientation/`` maps (``strandcap orient``), or None
+    when any view lacks one (stage II then keeps the Gaussians' own axes)."""
+    from strandcap.stages.orientation import load_orientations
+    from strandcap.stages.tracing import OrientationEvidence
+
+    paths = [folder / f"{v.name}.npz" for v in cap.views]
+    if not all(p.exists() for p in paths):
+        return None
+    maps = [load_orientations(p) for p in paths]
+    log.info("stage II.0: directions from the %d orientation maps in %s", len(maps), folder)
+    return OrientationEvidence(
+        cap.cameras,
+        [m.angle for m in maps],
+        [m.confidence for m in maps],
+        [v.mattes.get(region) for v in cap.views] if region != "auto" else None,
+    )
+
+
 def _parse_vector(text: str, what: str):
     try:
         v = [float(x) for x in text.replace(",", " ").split()]
@@ -635,12 +654,14 @@ def trace_cmd(
             raise StrandcapError(f"{out.parent}: output folder does not exist")
         unit_mm = parse_unit_mm(unit)
         g_vec = _parse_vector(gravity, "--gravity") if gravity else None
+        evidence = None
         if mesh.is_dir():
             from strandcap.io import CaptureOptions, load_capture
 
             cap = load_capture(mesh, CaptureOptions(unit_mm=unit))
             head = cap.mesh
             g_vec = g_vec or tuple(cap.gravity)
+            evidence = _capture_orientation_evidence(cap, mesh / "orientation", region)
         else:
             head = registry.read_mesh(mesh, unit_mm=unit_mm)
         g_vec = g_vec or (0.0, -1.0, 0.0)
@@ -653,6 +674,7 @@ def trace_cmd(
         tcfg = TracingConfig(region=region if region != "auto" else "beard")
         gcfg = GroundingConfig(region=region)
         steps = ["filter", "split", "mean-shift", "trace", "stitch"] + (["ground"] if ground else [])
+        steps += ["reorient"] if evidence is not None else []
         timings = {}
         t0 = time.perf_counter()
         with progress(total=len(steps), desc="stage II+III", unit="step", delay=0.0) as bar:
@@ -663,7 +685,9 @@ def trace_cmd(
                 bar.update(1)
 
             query = MeshQuery(head)
-            s = trace_gaussians(g, head, tcfg, query, on_step)
+            if evidence is not None:
+                evidence.mesh_depths = [query.depth_map(cap.cameras, i) for i in range(len(cap.views))]
+            s = trace_gaussians(g, head, tcfg, query, on_step, evidence=evidence)
             if ground:
                 t = time.perf_counter()
                 s = ground_strands(s, head, g_vec, gcfg, query)

@@ -119,6 +119,9 @@ def tiny_run(tmp_path_factory):
 def test_reconstruct_writes_a_self_contained_report(tiny_run):
     page = _check_page(tiny_run / "run" / "report.html")
     assert "no ground truth" in page
+    # stage II got the orientation maps (step II.0 ran, or said why not)
+    steps = json.loads((tiny_run / "run" / "summary.json").read_text())["stages"]["strands"]["steps"]
+    assert list(steps)[:2] == ["filter", "reorient"]
     assert "report.html" in _run_cli("report", tiny_run / "run").stdout
 
 
@@ -175,3 +178,17 @@ def test_batched_strand_lines_match_one_opencv_call_per_segment():
         p1 = tuple(int(v) for v in np.round(pb[k] * 16))
         cv2.line(ref, p0, p1, c, 1, cv2.LINE_AA, 4)
     assert np.array_equal(fast, ref)
+
+
+def test_trace_uses_the_orientation_maps_a_capture_holds(tiny_run, tmp_path):
+    cap = tmp_path / "cap"
+    shutil.copytree(tiny_run / "cap", cap)
+    shutil.copytree(tiny_run / "run" / "orientation", cap / "orientation")
+    out = tmp_path / "strands.npz"
+    gs = tiny_run / "run" / "gaussians.ply"
+    r = _run_cli("trace", gs, "--mesh", cap, "--region", "eyebrow", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "reorient" in json.loads(out.with_name(out.name + ".json").read_text())["timings_s"]
+    sorted((cap / "orientation").glob("*.npz"))[0].write_text("x")  # a corrupt map: one sentence
+    r = _run_cli("trace", gs, "--mesh", cap, "--region", "eyebrow", "--out", tmp_path / "b.npz")
+    assert r.returncode != 0 and "Traceback" not in r.stderr and "orientation" in r.stderr
