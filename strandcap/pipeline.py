@@ -189,6 +189,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         g_cfg = cfg.gaussians
         fp1 = _fingerprint(g_cfg) + fp0
         stage1_reused = run.done("gaussians", fp1, ["gaussians.ply"])
+        depth = None  # mesh depth per view: stage I's gate, then stage II.0's visibility test
         if stage1_reused:
             g = read_gaussians(out / "gaussians.ply")
             log.info("stage I already done: %d Gaussians", len(g))
@@ -200,7 +201,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             ):
                 (out / "stage1.ckpt").unlink()  # a checkpoint of another configuration
             dev = pick_device(g_cfg.device)
-            depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]  # only stage I gates
+            depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
             try:
                 views = prepare_views(cap, cfg.region, ori, depth, dev)
                 g, hist = train_gaussians(
@@ -266,7 +267,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
                     [angle for angle, _ in ori],
                     [conf for _, conf in ori],
                     [v.mattes.get(cfg.region) for v in cap.views],
-                    [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
+                    depth or [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
                 )
             s = trace_gaussians(g, cap.mesh, cfg.tracing, q, on_step=on_step, evidence=evidence)
             t3 = time.perf_counter()
