@@ -234,9 +234,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px
 
         footprint = footprint_mm_per_px(g, cap.cameras)
-        # the run always has the maps; step II.0 uses them at coarse footprints
-        ro = cfg.tracing.reorient
-        reoriented = ro.enabled and not footprint <= ro.min_footprint_mm
+        reoriented = cfg.tracing.reorient.applies(footprint)  # the run always has the maps
         tracing = adapt_to_footprint(cfg.tracing, footprint, reoriented) if cfg.adapt_tracing else cfg.tracing
         if tracing is not cfg.tracing:
             log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)

@@ -173,8 +173,8 @@ def trace_gaussians(
     kept = g.subset(keep)
     axes = None
     if evidence is not None and cfg.reorient.enabled and len(kept):
-        footprint = footprint_mm_per_px(kept, evidence.cameras)
-        if not footprint <= cfg.reorient.min_footprint_mm:  # NaN (nothing in view) re-estimates
+        footprint = footprint_mm_per_px(g, evidence.cameras)  # as reconstruct measures it
+        if cfg.reorient.applies(footprint):
             axes, used = reorient_gaussians(kept, evidence, cfg.reorient)
             done("reorient", f"{int(used.sum())} of {len(kept)} directions from the maps")
         else:

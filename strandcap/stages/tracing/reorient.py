@@ -82,6 +82,11 @@ class ReorientConfig:
     prior: float = 0.0
     min_conditioning: float = 0.05
 
+    def applies(self, footprint_mm: float) -> bool:
+        """Whether step II.0 runs for Gaussians whose pixel footprint is ``footprint_mm`` (NaN,
+        nothing in view, counts as coarse)."""
+        return self.enabled and not footprint_mm <= self.min_footprint_mm
+
 
 def view_planes(
     points: np.ndarray,  # [N, 3] world, mm
