@@ -99,3 +99,54 @@ def test_gated_training_prunes_what_the_gate_hides_from_a_subsurface_start(tiny)
         deep[gate] = int((sd < -cfg.gate_eps_mm - 1.0).sum())  # hidden from every view
     assert deep[False] > 20  # the plain-3DGS start puts Gaussians deep under the skin
     assert deep[True] <= deep[False] // 10
+
+
+@pytest.mark.parametrize("box", [(10, 30, 5, 40), (0, 48, 0, 64), (0, 3, 60, 64)])
+def test_cropped_separable_d_ssim_matches_the_full_reference(box):
+    """Content in a sub-box (interior, everywhere, at a corner): value and gradient agree."""
+    from strandcap.stages.gaussians.losses import d_ssim, ssim
+
+    g = torch.Generator().manual_seed(1)
+    y0, y1, x0, x1 = box
+    a = torch.zeros(48, 64, 3, dtype=torch.float64)
+    b = torch.zeros(48, 64, 3, dtype=torch.float64)
+    a[y0:y1, x0:x1] = torch.rand(y1 - y0, x1 - x0, 3, generator=g, dtype=torch.float64)
+    b[y0 + 2 : y1, x0:x1] = torch.rand(y1 - y0 - 2, x1 - x0, 3, generator=g, dtype=torch.float64)
+    a1, a2 = a.clone().requires_grad_(), a.clone().requires_grad_()
+    fast, ref = d_ssim(a1, b), 1.0 - ssim(a2, b)
+    fast.backward()
+    ref.backward()
+    assert float(fast) == pytest.approx(float(ref), rel=1e-10, abs=1e-12)
+    assert torch.allclose(a1.grad, a2.grad, rtol=1e-8, atol=1e-12)
+    assert float(d_ssim(torch.zeros(8, 8, 3), torch.zeros(8, 8, 3))) == 0.0
+
+
+def test_cropped_stage_losses_match_the_full_image_reference():
+    from strandcap.stages.gaussians.losses import stage_losses, stage_losses_reference
+
+    g = torch.Generator().manual_seed(2)
+    h, w = 40, 56
+    rnd = lambda *s: torch.rand(*s, generator=g, dtype=torch.float64)  # noqa: E731
+    alpha = torch.zeros(h, w, dtype=torch.float64)
+    alpha[8:20, 10:30] = rnd(12, 20)
+    rgb = torch.zeros(h, w, 3, dtype=torch.float64)
+    rgb[8:20, 10:30] = rnd(12, 20, 3) * alpha[8:20, 10:30, None]
+    dirs = torch.zeros(h, w, 2, dtype=torch.float64)
+    dirs[8:20, 10:30] = (rnd(12, 20, 2) - 0.5) * alpha[8:20, 10:30, None]
+    matte = torch.zeros(h, w, dtype=torch.float64)
+    matte[14:30, 20:40] = 1.0
+    target = rgb.detach() * 0 + rnd(h, w, 3) * matte[..., None]
+    tdir = torch.nn.functional.normalize(rnd(h, w, 2) - 0.5, dim=-1)
+    weight = rnd(h, w) * matte
+    grads = []
+    for fn in (stage_losses, stage_losses_reference):
+        ins = [t.clone().requires_grad_() for t in (rgb, dirs, alpha)]
+        terms = fn(*ins, target, matte, tdir, weight, 0.2, 0.1, 1.0)
+        terms["total"].backward()
+        grads.append(
+            ([float(terms[k]) for k in ("total", "rgb", "direction", "mask")], [t.grad for t in ins])
+        )
+    (v1, g1), (v2, g2) = grads
+    assert v1 == pytest.approx(v2, rel=1e-10)
+    for a, b in zip(g1, g2, strict=True):
+        assert torch.allclose(a, b, rtol=1e-8, atol=1e-12)

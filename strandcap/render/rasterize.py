@@ -402,9 +402,12 @@ class _CompositeNumba(torch.autograd.Function):
         dev = g_out.device if g_out is not None else g_trans.device
 
         def per_gaussian(v):
-            out = np.zeros((n, *v.shape[1:]), npd)
-            np.add.at(out, ids, v)
-            return torch.from_numpy(out).to(dev)
+            # sum of the per-(tile, Gaussian) entries; bincount per column is ~10x np.add.at
+            cols = v.reshape(len(v), -1)
+            out = np.stack(
+                [np.bincount(ids, weights=cols[:, j], minlength=n) for j in range(cols.shape[1])], 1
+            )
+            return torch.from_numpy(out.astype(npd, copy=False).reshape((n, *v.shape[1:]))).to(dev)
 
         return (
             per_gaussian(e_mean),
