@@ -7,6 +7,12 @@ Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share o
 whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
 Pictures of both runs go to docs/stage1/.
 
+``--loose-mattes PX`` grows every matte by PX pixels with a soft edge (an elliptical dilation,
+then a Gaussian blur) before stage I, as a real matting network's mattes are: the
+premultiplied targets then hold skin around and between the hairs. That, with the subsurface
+start, is the paper's setting for the DGR ablation: the ungated optimiser may explain the skin
+with Gaussians at or under it, which the gate hides.
+
 ``--subsurface`` starts both arms from a plain 3DGS's initialisation (the visual hull without
 the mesh, down to max_distance under the skin: ``InitConfig.subsurface``), the setting in which
 the paper shows the ungated optimiser keeping sub-surface Gaussians; the default starts both
@@ -81,11 +87,24 @@ def picture(g, cap, q, name, title):
     write_image(DOCS / name, img8.astype(np.float32) / 255)
 
 
-def run_case(name, spec, subsurface=False):
+def loosen_mattes(cap, px: int) -> None:
+    """Grow every matte of ``cap`` by ``px`` pixels, soft-edged (in place)."""
+    import cv2
+
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * px + 1, 2 * px + 1))
+    for v in cap.views:
+        for r, m in v.mattes.items():
+            grown = cv2.dilate(m.astype(np.float32), k)
+            v.mattes[r] = np.clip(np.maximum(cv2.GaussianBlur(grown, (0, 0), px / 2), m), 0, 1)
+
+
+def run_case(name, spec, subsurface=False, loose=0):
     torch.set_num_threads(2)
     t = time.perf_counter()
     sc = synthesize(spec["synth"])
     cap = sc.capture
+    if loose:
+        loosen_mattes(cap, loose)
     q = MeshQuery(cap.mesh)
     depth = [q.depth_map(cap.cameras, i) for i in range(len(cap.views))]
     ori = [orientation_map(v.image)[:2] for v in cap.views]
@@ -103,6 +122,7 @@ def run_case(name, spec, subsurface=False):
         inside = float(op[sd < 0].sum() / op.sum())
         deep = float(op[sd < -cfg.gate_eps_mm].sum() / op.sum())
         tag = ("gated" if gate else "ungated") + ("_subsurface" if subsurface else "")
+        tag += f"_loose{loose}" if loose else ""
         picture(
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
@@ -128,11 +148,13 @@ def run_case(name, spec, subsurface=False):
                 + " / ".join(f"{x.f1:.3f}, {x.sc:.3f}" for x in sev.scores),
                 "goal": "IoU >= 0.9; gated inside share >= 5x smaller; < 600 s" if gate else "",
                 "inside": inside,
+                "deep": deep,
                 "seconds": hist["seconds"],
                 "iou": float(np.mean([r["iou"] for r in ev])),
             }
         )
     ratio = rows[1]["inside"] / max(rows[0]["inside"], 1e-9)
+    deep_ratio = rows[1]["deep"] / max(rows[0]["deep"], 1e-9)
     rows[0]["ok"] = rows[0]["iou"] >= 0.9 and ratio >= 5 and rows[0]["seconds"] < 600
     rows.append(
         {
@@ -142,18 +164,31 @@ def run_case(name, spec, subsurface=False):
             "ok": ratio >= 5,
         }
     )
+    rows.append(
+        {
+            "benchmark": f"{name}: ungated / gated opacity deeper than eps under the skin",
+            "value": f"{deep_ratio:.1f}x ({100 * rows[1]['deep']:.2f}% / {100 * rows[0]['deep']:.2f}%)",
+            "goal": "reported",
+        }
+    )
     return rows
 
 
 def main():
     args = sys.argv[1:]
     subsurface = "--subsurface" in args
+    loose = 0
+    if "--loose-mattes" in args:
+        i = args.index("--loose-mattes")
+        loose = int(args[i + 1])
+        del args[i : i + 2]
     names = [a for a in args if not a.startswith("--")] or list(CASES)
     rows = []
     for n in names:
-        rows += run_case(n, CASES[n], subsurface)
+        rows += run_case(n, CASES[n], subsurface, loose)
     rows.append({"benchmark": "peak RSS", "value": f"{peak_rss_mb():.0f} MB"})
-    report("bench_stage1_" + "_".join(names) + ("_subsurface" if subsurface else ""), rows)
+    tag = ("_subsurface" if subsurface else "") + (f"_loose{loose}" if loose else "")
+    report("bench_stage1_" + "_".join(names) + tag, rows)
 
 
 if __name__ == "__main__":

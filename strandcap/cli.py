@@ -673,8 +673,9 @@ def trace_cmd(
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
         tcfg = TracingConfig(region=region if region != "auto" else "beard")
         gcfg = GroundingConfig(region=region)
-        steps = ["filter", "split", "mean-shift", "trace", "stitch"] + (["ground"] if ground else [])
-        steps += ["reorient"] if evidence is not None else []
+        steps = ["filter", "reorient", "split", "mean-shift", "trace", "stitch"] + (
+            ["ground"] if ground else []
+        )
         timings = {}
         t0 = time.perf_counter()
         with progress(total=len(steps), desc="stage II+III", unit="step", delay=0.0) as bar:

@@ -112,3 +112,18 @@ def test_mean_shift_matches_reference(weighting):
     fast, ref = mean_shift(op, cfg), mean_shift_reference(op, cfg)
     np.testing.assert_allclose(fast.points, ref.points, atol=1e-9)
     np.testing.assert_allclose(fast.dirs, ref.dirs, atol=1e-9)
+
+
+def test_trace_gaussians_reports_the_same_six_steps_with_or_without_step_zero():
+    from strandcap.stages.tracing import TracingConfig, trace_gaussians
+
+    xs = np.linspace(0, 6, 31)
+    g = needles(np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1), [[1, 0, 0]] * len(xs))
+    for enabled in (True, False):
+        cfg = TracingConfig(region="eyebrow")
+        cfg.reorient.enabled = enabled
+        seen = []
+        s = trace_gaussians(g, cfg=cfg, on_step=lambda name, sec, what, seen=seen: seen.append((name, what)))
+        assert [n for n, _ in seen] == ["filter", "reorient", "split", "mean-shift", "trace", "stitch"]
+        assert seen[1][1].startswith("skipped")
+        assert s.n_strands >= 1

@@ -17,9 +17,7 @@ RES = 64
 
 def ring_cameras(n=6, radius=300.0):
     """``n`` cameras on a ring in front of the origin (+z), all looking at it."""
-    eyes = [
-        (radius * np.sin(a), 40.0 * np.cos(3 * a), radius * np.cos(a)) for a in np.linspace(-1.0, 1.0, n)
-    ]
+    eyes = [(radius * np.sin(a), 40.0 * np.cos(3 * a), radius * np.cos(a)) for a in np.linspace(-1.0, 1.0, n)]
     vm = np.stack([look_at(e, (0, 0, 0)) for e in eyes])
     f = 4.0 * RES
     K = np.tile(np.array([[f, 0, RES / 2], [0, f, RES / 2], [0, 0, 1.0]]), (n, 1, 1))

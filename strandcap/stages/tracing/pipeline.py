@@ -147,7 +147,9 @@ def trace_gaussians(
         mesh: head mesh for the inside-mesh filter (skipped if None and no ``query``).
         cfg: stage II configuration.
         query: a prebuilt ``MeshQuery`` of ``mesh``.
-        on_step: called after each step with its name, seconds and a short summary.
+        on_step: called after each step with its name, seconds and a short summary (six
+            steps: filter, reorient, split, mean-shift, trace, stitch; a skipped reorient is
+            reported as skipped).
         evidence: orientation maps and cameras for step II.0 (skipped when None, when
             ``cfg.reorient.enabled`` is False, or at footprints of at most
             ``cfg.reorient.min_footprint_mm``).
@@ -179,6 +181,9 @@ def trace_gaussians(
             done("reorient", f"{int(used.sum())} of {len(kept)} directions from the maps")
         else:
             done("reorient", f"skipped: {footprint:.3f} mm pixels resolve single hairs")
+    else:  # reported all the same, so that progress counts the same steps in every run
+        why = "off (tracing.reorient.enabled=false)" if not cfg.reorient.enabled else "no orientation maps"
+        done("reorient", f"skipped: {why}" if len(kept) else "skipped: no Gaussians kept")
     pts = split_needles(kept, cfg.filter, axes)
     done("split", f"{len(pts)} points")
     pts = mean_shift(pts, cfg.mean_shift)

@@ -177,7 +177,12 @@ def reorient(
         wts = np.empty((len(cameras), len(p)))
         for v in range(len(cameras)):
             planes[v], wts[v] = view_planes(
-                p, cameras, v, angles[v], weights[v], None if mesh_depths is None else mesh_depths[v],
+                p,
+                cameras,
+                v,
+                angles[v],
+                weights[v],
+                None if mesh_depths is None else mesh_depths[v],
                 cfg.depth_eps_mm,
             )
         dirs[lo : lo + chunk], used[lo : lo + chunk] = solve_directions(planes, wts, a, cfg)
