@@ -3,15 +3,21 @@ parameters, the footprint-adapted ones (`strandcap.stages.tracing.adapt_to_footp
 Gaussians' own axes, and adapted with the directions triangulated from the run's orientation
 maps (step II.0, `strandcap.stages.tracing.reorient`; what `reconstruct` does).
 
-    .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow]
+    .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow] [--ablations]
 
 RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply is traced again
 both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
+
+``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
+the maps' directions), on this real stage I output rather than on generated Gaussians: no
+opacity weighting (mean-shift and tracing), no crossing-aware suppression, and the region's
+grounding ablation (3D proximity for eyebrows, normal-only for beards).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -38,6 +44,7 @@ def main() -> None:
     ap.add_argument("run", type=Path)
     ap.add_argument("capture", type=Path)
     ap.add_argument("--region", default="eyebrow")
+    ap.add_argument("--ablations", action="store_true")
     a = ap.parse_args()
     g = read_gaussians(a.run / "gaussians.ply")
     gt = read_strands(a.capture / "gt_strands.npz")
@@ -53,19 +60,50 @@ def main() -> None:
         [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
     )
     paper = TracingConfig(region=a.region)
-    arms = (
-        ("paper parameters", paper, None),
-        ("footprint-adapted, own axes", adapt_to_footprint(paper, f, reoriented=False), None),
-        ("footprint-adapted, directions from the maps", adapt_to_footprint(paper, f), evidence),
-    )
+    full = adapt_to_footprint(paper, f)
+    g_full = GroundingConfig(region=a.region)
+    arms = [
+        ("paper parameters", paper, None, g_full),
+        ("footprint-adapted, own axes", adapt_to_footprint(paper, f, reoriented=False), None, g_full),
+        ("footprint-adapted, directions from the maps", full, evidence, g_full),
+    ]
+    if a.ablations:
+        rp = dataclasses.replace
+        tr = full.trace_config()
+        arms += [
+            (
+                "ablation: no opacity weighting",
+                rp(
+                    full,
+                    mean_shift=rp(full.mean_shift, opacity_weighting=False),
+                    trace=rp(tr, opacity_weighting=False),
+                ),
+                evidence,
+                g_full,
+            ),
+            (
+                "ablation: no crossing-aware suppression",
+                rp(full, trace=rp(tr, crossing_aware=False)),
+                evidence,
+                g_full,
+            ),
+        ]
+        if a.region == "eyebrow":
+            g_abl = rp(g_full, eyebrow=rp(g_full.eyebrow, method="proximity"))
+            arms.append(("ablation: 3D-proximity grounding", full, evidence, g_abl))
+        elif a.region in ("beard", "mustache", "stubble"):
+            g_abl = rp(g_full, beard=rp(g_full.beard, use_gravity=False))
+            arms.append(("ablation: normal-only grounding", full, evidence, g_abl))
     rows = []
-    for name, cfg, ev_in in arms:
+    for name, cfg, ev_in, gcfg in arms:
         t = time.perf_counter()
         traced = trace_gaussians(g, cap.mesh, cfg, q, evidence=ev_in)
-        s = ground(traced, cap.mesh, cap.gravity, GroundingConfig(region=a.region), q)
+        s = ground(traced, cap.mesh, cap.gravity, gcfg, q)
         sec = time.perf_counter() - t
         ev = evaluate(s, gt, region=a.region)
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
+        cells += "; P/R at the loosest " + f"{ev.scores[-1].precision:.3f}/{ev.scores[-1].recall:.3f}"
+        cells += "; root accuracy " + "/".join(f"{x.root_accuracy:.3f}" for x in ev.scores)
         rows.append(
             {
                 "benchmark": f"{name}: F1/SC at the 3 thresholds",

@@ -12,13 +12,17 @@ K = torch.tensor([[50.0, 0.0, W / 2], [0.0, 50.0, H / 2], [0.0, 0.0, 1.0]], dtyp
 VIEW = torch.eye(4, dtype=torch.float64)
 
 
-def scene(n=60, c=3, seed=0):
+def scene(n=60, c=3, seed=0, needles=False):
     g = torch.Generator().manual_seed(seed)
     means = torch.cat(
         [(torch.rand(n, 2, generator=g) - 0.5) * 30, 60 + 20 * torch.rand(n, 1, generator=g)], 1
     )
     quats = torch.randn(n, 4, generator=g)
     log_scales = torch.log(0.3 + 1.5 * torch.rand(n, 3, generator=g))
+    if needles:  # hair-like: long along one axis, thin across, at every angle
+        log_scales = torch.log(
+            torch.cat([1.0 + 2.0 * torch.rand(n, 1, generator=g), torch.full((n, 2), 0.03)], 1)
+        )
     opac = 0.1 + 0.85 * torch.rand(n, generator=g)
     feats = torch.rand(n, c, generator=g)
     return [x.double().requires_grad_(True) for x in (means, quats, log_scales, opac, feats)]
@@ -41,12 +45,14 @@ def loss(out, seed=1):
     return (out.features * wf).sum() + (out.alpha * wa).sum() + 0.01 * (out.depth * wd).sum()
 
 
-@pytest.mark.parametrize("gated", [False, True])
-def test_fast_path_matches_the_reference_forward_and_gradients(gated):
+@pytest.mark.parametrize("gated,needles", [(False, False), (True, False), (True, True)])
+def test_fast_path_matches_the_reference_forward_and_gradients(gated, needles):
+    """Needles check the fast path's tight per-Gaussian pixel box: the reference tests every
+    pixel of every tile."""
     md = mesh_depth() if gated else None
     results = {}
     for backend in ("torch", "numba"):
-        params = scene()
+        params = scene(needles=needles)
         out = render(params, backend, md)
         loss(out).backward()
         results[backend] = (out, [p.grad.clone() for p in params])

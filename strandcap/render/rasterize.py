@@ -183,22 +183,25 @@ def _alpha(px, py, g, means2d, conics, opac):
 @numba.njit(cache=True, inline="always")
 def _footprint(g, means2d, conics, opac, x0, y0, tile, w, h):
     """Pixel box (inclusive) of the tile where Gaussian g can reach alpha >= 1/255; empty if
-    none. Along the major axis alpha = o exp(-r^2 / 2 lambda) hits 1/255 at r = sqrt(2 lambda
-    ln(255 o)), lambda the largest eigenvalue of the 2D covariance (1 / smallest of the conic)."""
+    none. alpha = o exp(-d^T C d / 2) >= 1/255 inside the ellipse d^T C d <= k = 2 ln(255 o)
+    (C the conic), whose axis-aligned box has half-sides sqrt(k Sxx), sqrt(k Syy) (S = C^-1,
+    the 2D covariance): tight for needles at any angle, where the circle of the major radius
+    would visit several times the pixels. A 0.01 px margin covers rounding."""
     o = opac[g]
     if o * 255.0 < 1.0:
         return 1, 0, 1, 0
     a, b, c = conics[g, 0], conics[g, 1], conics[g, 2]
-    mid = 0.5 * (a + c)
-    lam_min = mid - np.sqrt(max(mid * mid - (a * c - b * b), 0.0))
-    if lam_min <= 0.0:
+    det = a * c - b * b
+    if det <= 0.0 or a <= 0.0 or c <= 0.0:
         return x0, min(x0 + tile, w) - 1, y0, min(y0 + tile, h) - 1
-    r = np.sqrt(2.0 * np.log(255.0 * o) / lam_min) + 1.0
+    k = 2.0 * np.log(255.0 * o)
+    rx = np.sqrt(k * c / det) + 0.01
+    ry = np.sqrt(k * a / det) + 0.01
     mx, my = means2d[g, 0] - 0.5, means2d[g, 1] - 0.5  # pixel centres at +0.5
-    bx0 = max(int(np.floor(mx - r)), x0)
-    bx1 = min(int(np.ceil(mx + r)), min(x0 + tile, w) - 1)
-    by0 = max(int(np.floor(my - r)), y0)
-    by1 = min(int(np.ceil(my + r)), min(y0 + tile, h) - 1)
+    bx0 = max(int(np.floor(mx - rx)), x0)
+    bx1 = min(int(np.ceil(mx + rx)), min(x0 + tile, w) - 1)
+    by0 = max(int(np.floor(my - ry)), y0)
+    by1 = min(int(np.ceil(my + ry)), min(y0 + tile, h) - 1)
     return bx0, bx1, by0, by1
 
 
