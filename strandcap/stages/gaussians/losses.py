@@ -37,6 +37,23 @@ def ssim(a: Tensor, b: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     return s.mean()
 
 
+def _nonzero_box(support: Tensor, grow: int) -> tuple[int, int, int, int] | None:
+    """``(y0, y1, x0, x1)``, half-open, of the True pixels of ``support [H, W]`` grown by
+    ``grow`` pixels and clipped to the image; None when there are none."""
+    with torch.no_grad():
+        rows = torch.nonzero(support.any(1)).flatten()
+        cols = torch.nonzero(support.any(0)).flatten()
+    if len(rows) == 0:
+        return None
+    h, w = support.shape
+    return (
+        max(int(rows[0]) - grow, 0),
+        min(int(rows[-1]) + grow + 1, h),
+        max(int(cols[0]) - grow, 0),
+        min(int(cols[-1]) + grow + 1, w),
+    )
+
+
 def d_ssim(a: Tensor, b: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     """``1 - ssim(a, b)`` of images ``a, b [H, W, C]``, fast and exact.
 
@@ -48,15 +65,11 @@ def d_ssim(a: Tensor, b: Tensor, size: int = 11, sigma: float = 1.5) -> Tensor:
     :func:`ssim` (tested); a premultiplied eyebrow fills about a fifth of a frame.
     """
     h, w, c = a.shape
-    with torch.no_grad():
-        support = (a.detach() != 0).any(-1) | (b != 0).any(-1)
-        rows = torch.nonzero(support.any(1)).flatten()
-        cols = torch.nonzero(support.any(0)).flatten()
-    if len(rows) == 0:
-        return a.sum() * 0.0
     r = size // 2
-    y0, y1 = max(int(rows[0]) - 2 * r, 0), min(int(rows[-1]) + 2 * r + 1, h)
-    x0, x1 = max(int(cols[0]) - 2 * r, 0), min(int(cols[-1]) + 2 * r + 1, w)
+    box = _nonzero_box((a.detach() != 0).any(-1) | (b != 0).any(-1), 2 * r)
+    if box is None:
+        return a.sum() * 0.0
+    y0, y1, x0, x1 = box
     x = a[y0:y1, x0:x1].permute(2, 0, 1)
     y = b[y0:y1, x0:x1].permute(2, 0, 1)
     stack = torch.cat([x, y, x * x, y * y, x * y])[None]  # [1, 5C, h, w]
@@ -126,16 +139,8 @@ def stage_losses(
     """
     h, w = matte.shape
     n_pix = h * w
-    with torch.no_grad():
-        support = (alpha.detach() > 0) | (matte > 0) | (target_rgb != 0).any(-1)
-        rows = torch.nonzero(support.any(1)).flatten()
-        cols = torch.nonzero(support.any(0)).flatten()
-    if len(rows):
-        grow = 2 * (SSIM_SIZE // 2)
-        y0, y1 = max(int(rows[0]) - grow, 0), min(int(rows[-1]) + grow + 1, h)
-        x0, x1 = max(int(cols[0]) - grow, 0), min(int(cols[-1]) + grow + 1, w)
-    else:
-        y0, y1, x0, x1 = 0, 1, 0, 1
+    support = (alpha.detach() > 0) | (matte > 0) | (target_rgb != 0).any(-1)
+    y0, y1, x0, x1 = _nonzero_box(support, 2 * (SSIM_SIZE // 2)) or (0, 1, 0, 1)
     crop = lambda t: t[y0:y1, x0:x1]  # noqa: E731
     rendered_rgb, rendered_dir, alpha = crop(rendered_rgb), crop(rendered_dir), crop(alpha)
     target_rgb, matte, target_dir, dir_weight = (
