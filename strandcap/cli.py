@@ -510,7 +510,7 @@ def demo(
     views: Annotated[int, typer.Option(help="Synthetic cameras.")] = 16,
     res: Annotated[int, typer.Option(help="Image size in pixels.")] = 512,
     iterations: Annotated[
-        int, typer.Option(help="Stage I steps (1500 keeps the demo near 8 minutes on 2 cores).")
+        int, typer.Option(help="Stage I steps; stage I is most of the demo's time.")
     ] = 1500,
     seed: Annotated[int, typer.Option(help="Groom, rig and stage I seed.")] = 0,
 ):
