@@ -116,7 +116,7 @@ def test_cropped_separable_d_ssim_matches_the_full_reference(box):
     fast, ref = d_ssim(a1, b), 1.0 - ssim(a2, b)
     fast.backward()
     ref.backward()
-    assert float(fast) == pytest.approx(float(ref), rel=1e-10, abs=1e-12)
+    assert float(fast.detach()) == pytest.approx(float(ref.detach()), rel=1e-10, abs=1e-12)
     assert torch.allclose(a1.grad, a2.grad, rtol=1e-8, atol=1e-12)
     assert float(d_ssim(torch.zeros(8, 8, 3), torch.zeros(8, 8, 3))) == 0.0
 
