@@ -144,7 +144,7 @@ def test_cropped_stage_losses_match_the_full_image_reference():
         terms = fn(*ins, target, matte, tdir, weight, 0.2, 0.1, 1.0)
         terms["total"].backward()
         grads.append(
-            ([float(terms[k]) for k in ("total", "rgb", "direction", "mask")], [t.grad for t in ins])
+            ([float(terms[k].detach()) for k in ("total", "rgb", "direction", "mask")], [t.grad for t in ins])
         )
     (v1, g1), (v2, g2) = grads
     assert v1 == pytest.approx(v2, rel=1e-10)
