@@ -397,7 +397,10 @@ def _stage_progress(iterations: int):
             if "gaussians" in bars:
                 bars.pop("gaussians").close()
             if stage not in bars:
-                bars[stage] = progress(total=7, desc="stages II+III strands", unit="step", delay=0.0)
+                from strandcap.stages.tracing import TRACE_STEPS
+
+                total = len(TRACE_STEPS) + 1  # and grounding
+                bars[stage] = progress(total=total, desc="stages II+III strands", unit="step", delay=0.0)
             bars[stage].update(1)
             bars[stage].set_postfix_str(f"{name}: {what}")
         elif stage == "report":
@@ -641,7 +644,7 @@ def trace_cmd(
         from strandcap.logging_utils import progress
         from strandcap.stages.grounding import GROUNDING_REGIONS, GroundingConfig
         from strandcap.stages.grounding import ground as ground_strands
-        from strandcap.stages.tracing import TracingConfig, trace_gaussians
+        from strandcap.stages.tracing import TRACE_STEPS, TracingConfig, trace_gaussians
 
         if region != "auto" and region not in GROUNDING_REGIONS:
             raise StrandcapError(
@@ -673,9 +676,7 @@ def trace_cmd(
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
         tcfg = TracingConfig(region=region if region != "auto" else "beard")
         gcfg = GroundingConfig(region=region)
-        steps = ["filter", "reorient", "split", "mean-shift", "trace", "stitch"] + (
-            ["ground"] if ground else []
-        )
+        steps = list(TRACE_STEPS) + (["ground"] if ground else [])
         timings = {}
         t0 = time.perf_counter()
         with progress(total=len(steps), desc="stage II+III", unit="step", delay=0.0) as bar:

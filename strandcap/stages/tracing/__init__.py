@@ -14,6 +14,7 @@ from strandcap.stages.tracing.filtering import (
     split_needles,
 )
 from strandcap.stages.tracing.pipeline import (
+    TRACE_STEPS,
     TracingConfig,
     adapt_to_footprint,
     footprint_mm_per_px,
@@ -29,6 +30,7 @@ from strandcap.stages.tracing.reorient import (
 from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
 
 __all__ = [
+    "TRACE_STEPS",
     "TRACE_PRESETS",
     "adapt_to_footprint",
     "footprint_mm_per_px",

@@ -29,6 +29,9 @@ from strandcap.stages.tracing.stitching import StitchConfig, stitch
 
 log = logging.getLogger(__name__)
 
+#: The steps :func:`trace_gaussians` reports, in order (a skipped reorient is reported too).
+TRACE_STEPS = ("filter", "reorient", "split", "mean-shift", "trace", "stitch")
+
 #: ``on_step(name, seconds, summary)`` after every step.
 StepCallback = Callable[[str, float, str], None]
 
