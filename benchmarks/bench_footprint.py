@@ -75,7 +75,7 @@ def main() -> None:
                 "ablation: no opacity weighting",
                 rp(
                     full,
-                    mean_shift=rp(full.mean_shift, opacity_weighting=False),
+                    mean_shift=rp(full.mean_shift_config(), opacity_weighting=False),
                     trace=rp(tr, opacity_weighting=False),
                 ),
                 evidence,

@@ -32,8 +32,8 @@ from strandcap.stages.grounding import (  # noqa: E402
     ground,
 )
 from strandcap.stages.tracing import (  # noqa: E402
+    MEAN_SHIFT_PRESETS,
     TRACE_PRESETS,
-    MeanShiftConfig,
     TracingConfig,
     trace_gaussians,
 )
@@ -173,7 +173,7 @@ def ablations(skin, q):
     gt = crossing_patch()
     g = gaussians_from_strands(gt, None, seed=0)
     pts = mean_shift(
-        split_needles(g.subset(filter_mask(g, FilterConfig())), FilterConfig()), MeanShiftConfig()
+        split_needles(g.subset(filter_mask(g, FilterConfig())), FilterConfig()), MEAN_SHIFT_PRESETS["beard"]
     )
     for r_c in (0.12, 0.3):
         for name, aware in (("crossing-aware (full)", True), ("no crossing-aware suppression", False)):
@@ -204,7 +204,7 @@ def ablations(skin, q):
             ),
             "no opacity weighting": TracingConfig(
                 region=hair,
-                mean_shift=MeanShiftConfig(opacity_weighting=False),
+                mean_shift=replace(MEAN_SHIFT_PRESETS[hair], opacity_weighting=False),
                 trace=replace(preset, opacity_weighting=False),
             ),
         }

@@ -71,10 +71,13 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     assert coarse.trace.min_strand_mm == base.min_strand_mm
     for name in ("radius_mm", "angle_deg"):
         assert getattr(coarse.trace, name) >= getattr(base, name)
-    for f in dataclasses.fields(cfg.stitch):
+    for f in dataclasses.fields(cfg.stitch_config()):
         if f.name in ("link_mm", "tangent_mm", "angle_deg"):
-            assert getattr(coarse.stitch, f.name) >= getattr(cfg.stitch, f.name)
-    assert coarse.mean_shift.radius_mm == pytest.approx(2 * coarse.mean_shift.sigma_p_mm)
+            assert getattr(coarse.stitch, f.name) >= getattr(cfg.stitch_config(), f.name)
+    assert coarse.mean_shift.radius_mm >= 2 * coarse.mean_shift.sigma_p_mm
+    # bridging and lateral weighting follow single hairs, which such pixels do not resolve
+    assert base.bridge_mm > 0 and base.lateral_sigma_mm > 0
+    assert coarse.trace.bridge_mm == 0 and coarse.trace.lateral_sigma_mm == 0
 
 
 def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():

@@ -49,12 +49,15 @@ def test_without_crossing_awareness_the_crossing_strand_is_cut():
     rng = np.random.default_rng(0)
     a = line_points([-4, 0, 0], [1, 0, 0], 8.0, noise=0.01, rng=rng)
     b = line_points([0, -4, 0], [0, 1, 0], 8.0, noise=0.01, rng=rng, opacity=0.8)
-    # a suppression cylinder wider than the neighbour reach makes the difference visible
-    aware = trace(oriented(a, b), TraceConfig(cylinder_mm=0.4))
-    plain = trace(oriented(a, b), TraceConfig(cylinder_mm=0.4, crossing_aware=False))
+    # a suppression cylinder wider than the neighbour reach makes the difference visible;
+    # without bridging, which would carry the cut strand over the hole (next assertion)
+    aware = trace(oriented(a, b), TraceConfig(cylinder_mm=0.4, bridge_mm=0.0))
+    plain = trace(oriented(a, b), TraceConfig(cylinder_mm=0.4, crossing_aware=False, bridge_mm=0.0))
     assert np.sum(aware.arc_lengths() > 7.0) == 2
     # the weaker strand loses its points inside the first strand's cylinder and breaks
     assert np.sum(plain.arc_lengths() > 7.0) == 1 and plain.n_strands >= 3
+    bridged = trace(oriented(a, b), TraceConfig(cylinder_mm=0.4, crossing_aware=False, bridge_mm=1.0))
+    assert np.sum(bridged.arc_lengths() > 7.0) == 2
 
 
 def test_parallel_duplicates_collapse_to_one_strand():
@@ -82,3 +85,55 @@ def test_presets_exist_for_every_region():
     assert {"eyebrow", "eyelash", "beard", "mustache", "stubble"} <= set(TRACE_PRESETS)
     assert TRACE_PRESETS["eyelash"].step_mm == pytest.approx(0.1)
     assert TRACE_PRESETS["beard"].step_mm == pytest.approx(0.3)
+
+
+def polyline_points(corners, spacing=0.1, opacity=0.9):
+    """Oriented points every ``spacing`` mm along the polyline through ``corners``."""
+    ps, ds = [], []
+    for a, b in zip(corners[:-1], corners[1:], strict=True):
+        a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+        d = (b - a) / np.linalg.norm(b - a)
+        t = np.arange(0, np.linalg.norm(b - a), spacing)[:, None]
+        ps.append(a + t * d)
+        ds.append(np.tile(d, (len(t), 1)))
+    p = np.concatenate(ps)
+    return p, np.concatenate(ds), np.full(len(p), opacity)
+
+
+def test_a_strand_running_beside_an_earlier_one_bridges_the_stretch_it_emptied():
+    # A (traced first) suppresses B's points where B runs 0.04 mm beside it (x in 3..6)
+    a = line_points([0, 0, 0], [1, 0, 0], 10.0, opacity=0.95)
+    b = polyline_points([(0, 0.5, 0), (3, 0.04, 0), (6, 0.04, 0), (9, 0.5, 0)], opacity=0.6)
+    op = oriented(a, b)
+    broken = trace(op, TraceConfig(bridge_mm=0.0))
+    bridged = trace(op, TraceConfig(bridge_mm=5.0))
+    assert broken[broken.arc_lengths() > 1.0].n_strands == 3  # B in two pieces
+    whole = bridged[bridged.arc_lengths() > 1.0]
+    assert whole.n_strands == 2
+    b_strand = whole[np.argsort(whole.arc_lengths())[:1]]
+    xs = b_strand.points[:, 0]
+    assert xs.min() < 0.5 and xs.max() > 8.5  # one strand from B's first end to its last
+
+
+def test_a_bridge_that_finds_no_alive_support_is_dropped():
+    # B ends inside A's emptied stretch: bridging must not append A's remaining length to B
+    a = line_points([0, 0, 0], [1, 0, 0], 10.0, opacity=0.95)
+    b = polyline_points([(0, 0.5, 0), (3, 0.04, 0), (6, 0.04, 0)], opacity=0.6)
+    s = trace(oriented(a, b), TraceConfig(bridge_mm=20.0))
+    short = s[np.argsort(s.arc_lengths())[:1]]
+    assert short.points[:, 0].max() < 3.6
+    assert s.arc_lengths().max() == pytest.approx(10.0, abs=0.4)
+
+
+def test_lateral_weighting_keeps_a_path_on_its_own_hair():
+    # two hairs 0.15 mm apart, both inside the 0.2 mm neighbour radius
+    a = line_points([0, 0, 0], [1, 0, 0], 8.0, opacity=0.9)
+    b = line_points([0, 0.15, 0], [1, 0, 0], 8.0, opacity=0.85)
+    op = oriented(a, b)
+    base = TraceConfig(radius_mm=0.2, cylinder_mm=0.06)
+    plain = trace(op, base)
+    lateral = trace(op, TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05))
+    first = lateral[[0]]  # the most opaque seed's strand, on hair a
+    assert np.abs(first.points[:, 1]).max() < 0.02
+    assert np.abs(plain[[0]].points[:, 1]).max() > 0.04  # eq. 8's plain mean drifts between them
+    assert lateral[lateral.arc_lengths() > 6.0].n_strands == 2

@@ -5,6 +5,7 @@ Euler tracing (II.2) and TipLink stitching (II.3: EnclosedPrune, TipLink, Overla
 
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
+    MEAN_SHIFT_PRESETS,
     FilterConfig,
     MeanShiftConfig,
     OrientedPoints,
@@ -27,11 +28,19 @@ from strandcap.stages.tracing.reorient import (
     reorient_gaussians,
     reorient_reference,
 )
-from strandcap.stages.tracing.stitching import StitchConfig, enclosed_prune, overlap_merge, stitch
+from strandcap.stages.tracing.stitching import (
+    STITCH_PRESETS,
+    StitchConfig,
+    enclosed_prune,
+    overlap_merge,
+    stitch,
+)
 
 __all__ = [
     "TRACE_STEPS",
     "TRACE_PRESETS",
+    "MEAN_SHIFT_PRESETS",
+    "STITCH_PRESETS",
     "adapt_to_footprint",
     "footprint_mm_per_px",
     "FilterConfig",

@@ -40,6 +40,17 @@ class TraceConfig:
         crossing_aware: the paper's suppression; False removes everything in the cylinder
             (the ablation).
         opacity_weighting: opacity-weighted update (eq. 8); False weights neighbours equally.
+        bridge_mm: where no alive point is left ahead, a path goes on through points that
+            earlier strands consumed (the paper gathers neighbours from all of G~; only the
+            seed queue loses them), for at most this far in all per direction; a bridged
+            stretch is kept only if alive support follows. A strand that runs beside another for a while thus
+            stays one strand instead of breaking where its neighbour's cylinder emptied the
+            field (eyebrow SC at 0.5 mm: 0.800 without, 0.862 with; benchmarks/README.md).
+            0 stops at the first empty set.
+        lateral_sigma_mm: weight neighbours by exp(-d_perp^2 / 2 sigma^2) of their distance
+            across the path as well as by opacity, so a path stays on its hair rather than
+            drifting to the mean of hairs packed closer than tau_r (eyebrow hairs: median
+            0.15 mm to the next). 0 gives eq. 8's plain opacity weights.
     """
 
     step_mm: float = 0.3
@@ -52,15 +63,17 @@ class TraceConfig:
     max_steps: int = 2000
     crossing_aware: bool = True
     opacity_weighting: bool = True
+    bridge_mm: float = 10.0
+    lateral_sigma_mm: float = 0.0
 
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
 TRACE_PRESETS = {
     # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder
-    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06),
-    "beard": TraceConfig(radius_mm=0.3),
-    "mustache": TraceConfig(radius_mm=0.3),
-    "stubble": TraceConfig(min_strand_mm=0.4),
+    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05),
+    "beard": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05),
+    "mustache": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05),
+    "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05),
     "eyelash": TraceConfig(
         step_mm=0.1, radius_mm=0.12, cylinder_mm=0.06, min_crossing_mm=0.5, min_strand_mm=0.4
     ),
@@ -73,12 +86,14 @@ TRACE_PRESETS = {
 
 
 @numba.njit(cache=True)
-def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive):
-    """Opacity-weighted mean position/direction of alive points within tau_r of q whose
-    direction is within tau_a of v (eq. 8); count 0 if there are none."""
+def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
+    """Opacity-weighted mean position/direction of alive points (every point when
+    ``any_point``) within tau_r of q whose direction is within tau_a of v (eq. 8); count 0 if
+    there are none."""
     pts, dirs, alpha, order, start, origin, cell, dims = F
-    radius, cos_a, weighted = P[1], P[2], P[3]
+    radius, cos_a, weighted, lateral = P[1], P[2], P[3], P[8]
     r2 = radius * radius
+    inv_2s2 = 0.5 / (lateral * lateral) if lateral > 0 else 0.0
     sw = mx = my = mz = dx = dy = dz = 0.0
     count = 0
     ci = int((qx - origin[0]) / cell)
@@ -90,7 +105,7 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive):
                 cc = (a * dims[1] + b) * dims[2] + c
                 for q in range(start[cc], start[cc + 1]):
                     k = order[q]
-                    if not alive[k]:
+                    if not (any_point or alive[k]):
                         continue
                     ex, ey, ez = pts[k, 0] - qx, pts[k, 1] - qy, pts[k, 2] - qz
                     if ex * ex + ey * ey + ez * ez > r2:
@@ -102,6 +117,9 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive):
                     if cs < cos_a:
                         continue
                     w = alpha[k] if weighted else 1.0
+                    if inv_2s2 > 0:  # favour the hair the path is on over its neighbours
+                        along = ex * vx + ey * vy + ez * vz
+                        w *= np.exp(-(ex * ex + ey * ey + ez * ez - along * along) * inv_2s2)
                     sw += w
                     mx += w * pts[k, 0]
                     my += w * pts[k, 1]
@@ -117,12 +135,12 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive):
 
 
 @numba.njit(cache=True)
-def _euler_step(px, py, pz, vx, vy, vz, F, P, alive):
+def _euler_step(px, py, pz, vx, vy, vz, F, P, alive, any_point=False):
     """One forward-Euler step (eqs. 6-8): ``(ok, new point, new direction)``; not ok when the
     neighbour set is empty or the step makes no progress."""
     step = P[0]
     qx, qy, qz = px + step * vx, py + step * vy, pz + step * vz
-    cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive)
+    cnt, nx, ny, nz, ux, uy, uz = _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point)
     if cnt == 0:
         return False, px, py, pz, vx, vy, vz
     if ux * vx + uy * vy + uz * vz < 0:
@@ -190,7 +208,7 @@ def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
 
 
 @numba.njit(cache=True)
-def _trace_all(F, P, seeds, max_steps, min_strand):
+def _trace_all(F, P, seeds, max_steps, min_strand, bridge_steps):
     pts, dirs = F[0], F[1]
     m = pts.shape[0]
     alive = np.ones(m, np.bool_)
@@ -212,8 +230,15 @@ def _trace_all(F, P, seeds, max_steps, min_strand):
             vx, vy, vz = sgn * dirs[seed, 0], sgn * dirs[seed, 1], sgn * dirs[seed, 2]
             paths[side, 0, 0], paths[side, 0, 1], paths[side, 0, 2] = px, py, pz
             n = 1
+            n_kept, kept_length, bridged = 1, length, 0
             for _ in range(max_steps):
                 ok, nx, ny, nz, ux, uy, uz = _euler_step(px, py, pz, vx, vy, vz, F, P, alive)
+                on_bridge = not ok
+                if not ok and bridged < bridge_steps:
+                    # no alive support: go on through points other strands consumed, kept only
+                    # if alive support follows (the strand crosses a stretch it shares)
+                    ok, nx, ny, nz, ux, uy, uz = _euler_step(px, py, pz, vx, vy, vz, F, P, alive, True)
+                    bridged += 1
                 if not ok:
                     break
                 _suppress(px, py, pz, nx, ny, nz, ux, uy, uz, F, P, alive, look_steps)
@@ -221,7 +246,10 @@ def _trace_all(F, P, seeds, max_steps, min_strand):
                 px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
                 paths[side, n, 0], paths[side, n, 1], paths[side, n, 2] = px, py, pz
                 n += 1
-            nv[side] = n
+                if not on_bridge:
+                    n_kept, kept_length = n, length
+            nv[side] = n_kept  # a trailing bridge that found no alive support is dropped
+            length = kept_length
         total = nv[0] + nv[1] - 1
         if total < 2 or length < min_strand:
             continue
@@ -258,6 +286,10 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
         float(np.cos(np.radians(cfg.parallel_deg))),
         float(cfg.min_crossing_mm),
         bool(cfg.crossing_aware),
+        float(cfg.lateral_sigma_mm),
     )
-    out, offsets = _trace_all(field, params, seeds, int(cfg.max_steps), float(cfg.min_strand_mm))
+    bridge_steps = int(np.floor(cfg.bridge_mm / cfg.step_mm + 1e-9)) if cfg.bridge_mm > 0 else 0
+    out, offsets = _trace_all(
+        field, params, seeds, int(cfg.max_steps), float(cfg.min_strand_mm), bridge_steps
+    )
     return Strands(out, offsets)

@@ -47,7 +47,9 @@ class MeanShiftConfig:
     """Opacity-weighted mean-shift consolidation (CT2Hair's kernel with the paper's opacity term).
 
     Attributes:
-        sigma_p_mm: spatial bandwidth (CT2Hair: 0.1 mm).
+        sigma_p_mm: spatial bandwidth (CT2Hair: 0.1 mm; the region presets use less, below
+            half the spacing of neighbouring facial hairs, so that a needle's duplicates
+            collapse onto it but neighbouring hairs are not pulled together).
         sigma_d_deg: angular bandwidth (CT2Hair: 30 deg).
         radius_mm: neighbour search radius. CT2Hair uses 2 mm on CT scans; facial hair is
             sparser and crosses more, so 0.2 mm (2 sigma_p) keeps neighbouring strands apart
@@ -63,6 +65,19 @@ class MeanShiftConfig:
     opacity_exponent: float = 2.0
     iterations: int = 3
     opacity_weighting: bool = True
+
+
+#: Region presets. Measured on the synthetic grooms (bench_tracing): sigma_p 0.1 mm pulls
+#: eyebrow hairs (median 0.15 mm apart) together: eyebrow SC at 0.2 mm / 20 deg 0.65 with
+#: 0.1 mm, 0.73 with 0.03, 0.75 with 0.02 (0.02 also gives the strand count nearest the
+#: truth); eyelashes score best with 0.03 mm, beards with 0.05 mm.
+MEAN_SHIFT_PRESETS = {
+    "eyebrow": MeanShiftConfig(sigma_p_mm=0.02),
+    "eyelash": MeanShiftConfig(sigma_p_mm=0.03),
+    "beard": MeanShiftConfig(sigma_p_mm=0.05),
+    "mustache": MeanShiftConfig(sigma_p_mm=0.05),
+    "stubble": MeanShiftConfig(sigma_p_mm=0.05),
+}
 
 
 def effective_rank(log_scales: np.ndarray) -> np.ndarray:

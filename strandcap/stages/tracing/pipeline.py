@@ -18,6 +18,7 @@ import numpy as np
 from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
+    MEAN_SHIFT_PRESETS,
     FilterConfig,
     MeanShiftConfig,
     filter_mask,
@@ -25,7 +26,7 @@ from strandcap.stages.tracing.filtering import (
     split_needles,
 )
 from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
-from strandcap.stages.tracing.stitching import StitchConfig, stitch
+from strandcap.stages.tracing.stitching import STITCH_PRESETS, StitchConfig, stitch
 
 log = logging.getLogger(__name__)
 
@@ -45,24 +46,44 @@ class TracingConfig:
         filter: opacity / effective-rank / inside-mesh filtering and needle splitting.
         reorient: directions of the kept Gaussians re-triangulated from the orientation maps
             (strandcap's step II.0, used when the maps are given; ``reorient.py``).
-        mean_shift: opacity-weighted mean-shift consolidation.
+        mean_shift: opacity-weighted mean-shift consolidation; None takes
+            ``MEAN_SHIFT_PRESETS[region]``.
         trace: Euler tracing; None takes ``TRACE_PRESETS[region]``.
-        stitch: EnclosedPrune / TipLink / OverlapMerge rounds.
+        stitch: EnclosedPrune / TipLink / OverlapMerge rounds; None takes
+            ``STITCH_PRESETS[region]``.
     """
 
     region: str = "beard"
     filter: FilterConfig = field(default_factory=FilterConfig)
     reorient: ReorientConfig = field(default_factory=ReorientConfig)
-    mean_shift: MeanShiftConfig = field(default_factory=MeanShiftConfig)
+    mean_shift: MeanShiftConfig | None = None
     trace: TraceConfig | None = None
-    stitch: StitchConfig = field(default_factory=StitchConfig)
+    stitch: StitchConfig | None = None
+
+    def _preset(self, value, presets: dict):
+        if value is not None:
+            return value
+        if self.region not in presets:
+            raise ValueError(f"unknown region {self.region!r}; expected one of {', '.join(presets)}")
+        return presets[self.region]
 
     def trace_config(self) -> TraceConfig:
-        if self.trace is not None:
-            return self.trace
-        if self.region not in TRACE_PRESETS:
-            raise ValueError(f"unknown region {self.region!r}; expected one of {', '.join(TRACE_PRESETS)}")
-        return TRACE_PRESETS[self.region]
+        """The tracing parameters in force: ``trace``, else the region's preset."""
+        return self._preset(self.trace, TRACE_PRESETS)
+
+    def mean_shift_config(self) -> MeanShiftConfig:
+        """The mean-shift parameters in force: ``mean_shift``, else the region's preset."""
+        return self._preset(self.mean_shift, MEAN_SHIFT_PRESETS)
+
+    def stitch_config(self) -> StitchConfig:
+        """The stitching parameters in force: ``stitch``, else the region's preset."""
+        return self._preset(self.stitch, STITCH_PRESETS)
+
+    def resolved(self) -> TracingConfig:
+        """This configuration with every preset written out (what a run saves)."""
+        return dataclasses.replace(
+            self, mean_shift=self.mean_shift_config(), trace=self.trace_config(), stitch=self.stitch_config()
+        )
 
 
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
@@ -96,7 +117,10 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     twice that) only when the directions are the Gaussians' own (``reoriented`` False): their
     axes scatter at such footprints, and a wide kernel averages that out; directions
     triangulated from the maps (step II.0) are sharp enough for the paper's bandwidth, which
-    keeps neighbouring hairs apart. The minimum strand length stays the preset's: raising it
+    keeps neighbouring hairs apart. Bridging and lateral weighting are off: they keep a path on
+    one resolved hair, and at such footprints no hair is resolved (on the eyebrow demo, bridging
+    3 mm cost F1 0.018 at 0.5 mm and root accuracy 0.07; lateral weighting cost F1 and SC at
+    every sigma tried). The minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
     Measured on the demo captures at 512 px (benchmarks/README.md, bench_footprint). Finer
     footprints return ``cfg`` unchanged; coarser ones than
@@ -114,9 +138,9 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             f,
         )
     tr = cfg.trace_config()
-    ms = cfg.mean_shift
+    ms = cfg.mean_shift_config()
     sigma = ms.sigma_p_mm if reoriented else max(ms.sigma_p_mm, 0.7 * f)
-    st = cfg.stitch
+    st = cfg.stitch_config()
     return dataclasses.replace(
         cfg,
         filter=dataclasses.replace(cfg.filter, max_erank=max(cfg.filter.max_erank, 2.2)),
@@ -125,6 +149,8 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             tr,
             radius_mm=max(tr.radius_mm, 1.7 * f),
             angle_deg=max(tr.angle_deg, 35.0),
+            bridge_mm=0.0,
+            lateral_sigma_mm=0.0,
         ),
         stitch=dataclasses.replace(
             st,
@@ -189,10 +215,10 @@ def trace_gaussians(
         done("reorient", f"skipped: {why}" if len(kept) else "skipped: no Gaussians kept")
     pts = split_needles(kept, cfg.filter, axes)
     done("split", f"{len(pts)} points")
-    pts = mean_shift(pts, cfg.mean_shift)
+    pts = mean_shift(pts, cfg.mean_shift_config())
     done("mean-shift", f"{len(pts)} points consolidated")
     s = trace(pts, tcfg)
     done("trace", f"{s.n_strands} strands")
-    s = stitch(s, cfg.stitch)
+    s = stitch(s, cfg.stitch_config())
     done("stitch", f"{s.n_strands} strands")
     return s

@@ -53,6 +53,18 @@ class StitchConfig:
     min_change_fraction: float = 0.01
 
 
+#: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
+#: is a large part of a hair; bridging 2 mm raised the synthetic eyebrow's SC at 0.5 mm from
+#: 0.93 to 0.94 (bench_tracing), where beards gain nothing from it.
+STITCH_PRESETS = {
+    "eyebrow": StitchConfig(link_mm=2.0),
+    "eyelash": StitchConfig(link_mm=2.0),
+    "beard": StitchConfig(),
+    "mustache": StitchConfig(),
+    "stubble": StitchConfig(),
+}
+
+
 def end_tangents(s: Strands, tangent_mm: float):
     """Outward unit tangents at both ends: ``(head (S, 3), tail (S, 3))``."""
     heads, tails = [], []
