@@ -10,6 +10,7 @@ from strandcap.core import Cameras, GaussianSet
 from strandcap.core.errors import StrandcapError
 from strandcap.pipeline import ReconstructConfig
 from strandcap.stages.tracing import TracingConfig, adapt_to_footprint, footprint_mm_per_px
+from strandcap.stages.tracing.pipeline import COARSE_SIGMA_P_MM
 
 
 def test_overrides_reach_nested_fields_with_their_types():
@@ -78,6 +79,9 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     # bridging and lateral weighting follow single hairs, which such pixels do not resolve
     assert base.bridge_mm > 0 and base.lateral_sigma_mm > 0
     assert coarse.trace.bridge_mm == 0 and coarse.trace.lateral_sigma_mm == 0
+    # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
+    assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
+    assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)
 
 
 def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():

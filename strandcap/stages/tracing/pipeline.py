@@ -89,6 +89,12 @@ class TracingConfig:
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
 #: the paper's captures resolve single hairs (a few hair widths per pixel at most).
 FINE_FOOTPRINT_MM = 0.15
+#: Mean-shift bandwidth at coarse footprints with directions from the maps (CT2Hair's 0.1 mm).
+#: The fine presets' 0.02-0.05 mm keep resolved hairs apart; on unresolved ones they leave the
+#: duplicates stage I makes of each hair: on the eyebrow demo 0.02 mm gave F1 / SC 0.934 / 0.819
+#: at 0.5 mm with 12,069 strands and 238 m of hair (GT 2,400 and 18.4 m), 0.1 mm 0.903 / 0.783
+#: with 7,606 strands and 117 m. The groom's density is part of what a capture delivers.
+COARSE_SIGMA_P_MM = 0.1
 #: Beyond this footprint the adaptation stops growing: such images do not resolve strands (a
 #: pixel spans five or more hairs), and wider searches only join neighbours and cost memory.
 COARSEST_ADAPTED_FOOTPRINT_MM = 0.35
@@ -115,12 +121,12 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     angular tolerances widen (tracing 35 deg, stitching 40 deg) and the needle test admits
     flatter Gaussians (erank 2.2). The mean-shift bandwidth grows to 0.7 px (search radius
     twice that) only when the directions are the Gaussians' own (``reoriented`` False): their
-    axes scatter at such footprints, and a wide kernel averages that out; directions
-    triangulated from the maps (step II.0) are sharp enough for the paper's bandwidth, which
-    keeps neighbouring hairs apart. Bridging and lateral weighting are off: they keep a path on
-    one resolved hair, and at such footprints no hair is resolved (on the eyebrow demo, bridging
-    3 mm cost F1 0.018 at 0.5 mm and root accuracy 0.07; lateral weighting cost F1 and SC at
-    every sigma tried). The minimum strand length stays the preset's: raising it
+    axes scatter at such footprints, and a wide kernel averages that out; with directions
+    triangulated from the maps (step II.0) it is :data:`COARSE_SIGMA_P_MM`. Bridging and
+    lateral weighting are off: they keep a path on one resolved hair, and such pixels resolve
+    none (on the eyebrow demo, bridging 3 mm cost F1 0.018 at 0.5 mm and root accuracy 0.07;
+    lateral weighting with sigma 0.05 or 0.2 mm cost F1 and SC at every threshold). The
+    minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
     Measured on the demo captures at 512 px (benchmarks/README.md, bench_footprint). Finer
     footprints return ``cfg`` unchanged; coarser ones than
@@ -139,7 +145,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
         )
     tr = cfg.trace_config()
     ms = cfg.mean_shift_config()
-    sigma = ms.sigma_p_mm if reoriented else max(ms.sigma_p_mm, 0.7 * f)
+    sigma = max(ms.sigma_p_mm, COARSE_SIGMA_P_MM) if reoriented else max(ms.sigma_p_mm, 0.7 * f)
     st = cfg.stitch_config()
     return dataclasses.replace(
         cfg,
