@@ -516,6 +516,9 @@ def demo(
         int, typer.Option(help="Stage I steps; stage I is most of the demo's time.")
     ] = 1500,
     seed: Annotated[int, typer.Option(help="Groom, rig and stage I seed.")] = 0,
+    spp: Annotated[
+        int, typer.Option(help="Path-tracing samples per pixel of the synthetic photographs.")
+    ] = 32,
 ):
     """Synthesize a small capture, reconstruct it, score it against the ground truth, and write
     the report (RUN/report.html)."""
@@ -530,13 +533,20 @@ def demo(
 
         if region not in ("eyebrow", "beard"):
             raise StrandcapError(f"unknown demo region {region!r}; use eyebrow or beard")
+        if spp < 1:
+            raise StrandcapError(f"--spp {spp}: expected at least 1 sample per pixel")
         folder = out or Path(f"strandcap-demo-{region}")
         cap_dir = folder / "capture"
         t0 = time.perf_counter()
         if not (cap_dir / "gt_strands.npz").exists():
             count = 3000 if region == "beard" else None
             sc_cfg = SynthConfig(
-                groom=region, views=views, resolution=res, seed=seed, count=count, render=RenderConfig(spp=32)
+                groom=region,
+                views=views,
+                resolution=res,
+                seed=seed,
+                count=count,
+                render=RenderConfig(spp=spp),
             )
             typer.echo(f"synthesizing a {views}-view {res}x{res} {region} capture into {cap_dir} ...")
             try:

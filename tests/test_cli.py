@@ -69,6 +69,14 @@ def test_bad_input_is_one_sentence_without_traceback_and_no_output(tmp_path):
     assert r.returncode == 1 and "not found" in r.stderr
 
 
+def test_demo_rejects_bad_options_in_one_sentence_before_writing(tmp_path):
+    for args, words in ((("--spp", "0"), "--spp 0"), (("--region", "scalp"), "unknown demo region")):
+        r = run("demo", "--out", tmp_path / "d", *args)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "d").exists()
+
+
 def test_validate_reports_ok_and_problems(tmp_path):
     write_native_capture(tmp_path / "cap")
     r = run("validate", tmp_path / "cap")
