@@ -43,10 +43,10 @@ class TraceConfig:
         bridge_mm: where no alive point is left ahead, a path goes on through points that
             earlier strands consumed (the paper gathers neighbours from all of G~; only the
             seed queue loses them), for at most this far in all per direction; a bridged
-            stretch is kept only if alive support follows. A strand that runs beside another for a while thus
-            stays one strand instead of breaking where its neighbour's cylinder emptied the
-            field (eyebrow SC at 0.5 mm: 0.800 without, 0.862 with; benchmarks/README.md).
-            0 stops at the first empty set.
+            stretch is kept only if alive support follows. A strand that runs beside another
+            for a while thus stays one strand instead of breaking where its neighbour's
+            cylinder emptied the field (synthetic eyebrow SC at 0.5 mm: 0.896 without, 0.910
+            with 10 mm, all else equal; benchmarks/README.md). 0 stops at the first empty set.
         lateral_sigma_mm: weight neighbours by exp(-d_perp^2 / 2 sigma^2) of their distance
             across the path as well as by opacity, so a path stays on its hair rather than
             drifting to the mean of hairs packed closer than tau_r (eyebrow hairs: median

@@ -79,12 +79,6 @@ class TracingConfig:
         """The stitching parameters in force: ``stitch``, else the region's preset."""
         return self._preset(self.stitch, STITCH_PRESETS)
 
-    def resolved(self) -> TracingConfig:
-        """This configuration with every preset written out (what a run saves)."""
-        return dataclasses.replace(
-            self, mean_shift=self.mean_shift_config(), trace=self.trace_config(), stitch=self.stitch_config()
-        )
-
 
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
 #: the paper's captures resolve single hairs (a few hair widths per pixel at most).

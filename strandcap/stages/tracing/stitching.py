@@ -54,8 +54,9 @@ class StitchConfig:
 
 
 #: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
-#: is a large part of a hair; bridging 2 mm raised the synthetic eyebrow's SC at 0.5 mm from
-#: 0.93 to 0.94 (bench_tracing), where beards gain nothing from it.
+#: is a large part of a hair; linking over 2 mm raised the synthetic eyebrow's SC at 0.5 mm
+#: from 0.931 to 0.937 and the eyelash's from 0.978 to 0.980 (bench_tracing). Beards keep the
+#: default (longer links were not measured there).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=2.0),
     "eyelash": StitchConfig(link_mm=2.0),
