@@ -16,7 +16,8 @@ with Gaussians at or under it, which the gate hides.
 ``--subsurface`` starts both arms from a plain 3DGS's initialisation (the visual hull without
 the mesh, down to max_distance under the skin: ``InitConfig.subsurface``), the setting in which
 the paper shows the ungated optimiser keeping sub-surface Gaussians; the default starts both
-from strandcap's initialisation, outside the skin.
+from strandcap's initialisation, outside the skin. ``--subsurface-mm MM`` lets that start reach
+MM under the skin (``InitConfig.subsurface_mm``; a plain 3DGS is bounded only by the hull).
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def loosen_mattes(cap, px: int) -> None:
             v.mattes[r] = np.clip(np.maximum(cv2.GaussianBlur(grown, (0, 0), px / 2), m), 0, 1)
 
 
-def run_case(name, spec, subsurface=False, loose=0):
+def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
     torch.set_num_threads(2)
     t = time.perf_counter()
     sc = synthesize(spec["synth"])
@@ -113,6 +114,7 @@ def run_case(name, spec, subsurface=False, loose=0):
     for gate in (True, False):
         cfg = preset(spec["region"], iterations=spec["iterations"], gate=gate)
         cfg.init.subsurface = subsurface
+        cfg.init.subsurface_mm = subsurface_mm
         views = prepare_views(cap, cfg.region, ori, depth, torch.device("cpu"))
         g, hist = train_gaussians(cap, views, cfg, depth)
         held = [i for i in range(len(views)) if i % cfg.holdout_every == 0]
@@ -123,6 +125,7 @@ def run_case(name, spec, subsurface=False, loose=0):
         deep = float(op[sd < -cfg.gate_eps_mm].sum() / op.sum())
         tag = ("gated" if gate else "ungated") + ("_subsurface" if subsurface else "")
         tag += f"_loose{loose}" if loose else ""
+        tag += f"_deep{subsurface_mm:g}" if subsurface and subsurface_mm is not None else ""
         picture(
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
@@ -182,12 +185,18 @@ def main():
         i = args.index("--loose-mattes")
         loose = int(args[i + 1])
         del args[i : i + 2]
+    subsurface_mm = None
+    if "--subsurface-mm" in args:
+        i = args.index("--subsurface-mm")
+        subsurface_mm = float(args[i + 1])
+        del args[i : i + 2]
     names = [a for a in args if not a.startswith("--")] or list(CASES)
     rows = []
     for n in names:
-        rows += run_case(n, CASES[n], subsurface, loose)
+        rows += run_case(n, CASES[n], subsurface, loose, subsurface_mm)
     rows.append({"benchmark": "peak RSS", "value": f"{peak_rss_mb():.0f} MB"})
     tag = ("_subsurface" if subsurface else "") + (f"_loose{loose}" if loose else "")
+    tag += f"_deep{subsurface_mm:g}" if subsurface and subsurface_mm is not None else ""
     report("bench_stage1_" + "_".join(names) + tag, rows)
 
 

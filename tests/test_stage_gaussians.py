@@ -93,12 +93,28 @@ def test_gated_training_prunes_what_the_gate_hides_from_a_subsurface_start(tiny)
     for gate in (True, False):
         cfg = small_cfg(iterations=40, gate=gate)
         cfg.init.subsurface = True
-        cfg.init.max_distance_mm = 8.0
+        cfg.init.subsurface_mm = 8.0
         g, _ = train_gaussians(cap, views, cfg, depth)
         sd = q.closest(g.means).signed_distance
         deep[gate] = int((sd < -cfg.gate_eps_mm - 1.0).sum())  # hidden from every view
     assert deep[False] > 20  # the plain-3DGS start puts Gaussians deep under the skin
     assert deep[True] <= deep[False] // 10
+
+
+def test_subsurface_start_reaches_subsurface_mm_under_the_skin(tiny):
+    from strandcap.stages.gaussians.init import init_gaussians
+
+    cap, views, depth = tiny
+    q = MeshQuery(cap.mesh)
+    mattes = [v.mattes["eyebrow"] for v in cap.views]
+    lowest = {}
+    for deep in (None, 8.0):
+        cfg = preset("eyebrow").init
+        cfg.count, cfg.subsurface, cfg.subsurface_mm = 800, True, deep
+        p = init_gaussians(cap, mattes, depth, cfg, np.random.default_rng(0))
+        lowest[deep] = float(q.closest(p["means"].astype(np.float64)).signed_distance.min())
+    assert lowest[None] >= -cfg.max_distance_mm - 1e-3  # bounded by the standoff (2 mm)
+    assert lowest[8.0] < -cfg.max_distance_mm - 1.0  # the plain-3DGS start reaches past it
 
 
 @pytest.mark.parametrize("box", [(10, 30, 5, 40), (0, 48, 0, 64), (0, 3, 60, 64)])

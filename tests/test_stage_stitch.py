@@ -83,3 +83,21 @@ def test_cone_candidates_match_all_pairs_then_tests():
         assert np.all(got[0] < got[1])
         assert set(zip(got[0].tolist(), got[1].tolist(), strict=True)) == ref
         assert len(ref) > 50
+
+
+def test_compiled_overlap_runs_match_the_numpy_reference():
+    from strandcap.stages.tracing.stitching import _overlap_runs, _overlap_runs_reference
+
+    rng = np.random.default_rng(3)
+    polys = []
+    for _ in range(40):  # overlapping wavy pieces of a few parallel hairs, some reversed
+        lane, t0 = rng.integers(0, 4), rng.uniform(0, 6)
+        t = np.arange(t0, t0 + rng.uniform(0.5, 5), 0.3)
+        p = np.stack([t, 0.1 * lane + 0.05 * np.sin(t + lane), 0.02 * rng.normal(size=len(t))], 1)
+        polys.append(p[::-1] if rng.random() < 0.5 else p)
+    s = Strands.from_list(polys)
+    cfg = StitchConfig()
+    fast, ref = _overlap_runs(s, cfg), _overlap_runs_reference(s, cfg)
+    assert len(ref["short"]) > 50
+    for key in ref:
+        np.testing.assert_array_equal(fast[key], ref[key], err_msg=key)

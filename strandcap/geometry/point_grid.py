@@ -1,16 +1,31 @@
-"""A uniform grid over 3D points (counting sort, numba) for radius queries inside kernels."""
+"""A uniform grid over 3D points (numba) for radius queries inside kernels.
+
+Hair lies in a thin shell over the skin, so almost all cells of a box around it are empty: the
+grid stores only the occupied cells, as sorted cell keys with an index of where each (i, j)
+column's cells begin, and a query finds a run of cells along the last axis with two short
+binary searches inside its column (:func:`cell_span`). The cell stays the requested size at
+any scale (a dense grid of a 4M-Gaussian beard at 0.2 mm would need 10^9 cells; before this
+grid, cells grew to 0.68 mm there and each query scanned 40x the points it needed).
+"""
 
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-#: Upper bound on grid cells (cells grow past the requested size to stay below it).
+#: Upper bound on cells of the dense grid :func:`bucket_points` (the evaluation's segment grid)
+#: and on the (i, j) columns of :class:`PointGrid`.
 MAX_CELLS = 1 << 25
 
 
 class PointGrid:
-    """Points bucketed by cell; ``order[cell_start[c]:cell_start[c+1]]`` are cell c's points.
+    """Points bucketed by occupied cell.
+
+    ``order[cell_start[m]:cell_start[m + 1]]`` are the points of the cell whose key
+    ``(i * dims[1] + j) * dims[2] + k`` is ``keys[m]``; ``keys`` is sorted, so the points of
+    consecutive cells along the last axis are one contiguous run of ``order``, and within a cell
+    points keep their input order. ``keys[col_start[c]:col_start[c + 1]]`` are the occupied
+    cells of column ``c = i * dims[1] + j``.
 
     Args:
         points: ``(N, 3)`` positions, mm.
@@ -24,16 +39,63 @@ class PointGrid:
         else:
             lo, hi = np.zeros(3), np.ones(3)
         cell = max(float(cell), 1e-6)
-        while np.prod(np.ceil((hi - lo) / cell) + 1) > MAX_CELLS:
+        # the column index holds one entry per (i, j): grow the cell only for absurd extents
+        while np.prod(np.ceil((hi - lo)[:2] / cell) + 1) > MAX_CELLS:
             cell *= 1.5
         self.origin, self.cell = lo, cell
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
-        self.order, self.cell_start = bucket_points(pts, lo, cell, self.dims)
+        key = cell_keys(pts, lo, cell, self.dims)
+        self.order = np.argsort(key, kind="stable")
+        sorted_keys = key[self.order]
+        first = np.ones(len(sorted_keys), bool)
+        first[1:] = sorted_keys[1:] != sorted_keys[:-1]
+        self.keys = np.ascontiguousarray(sorted_keys[first])
+        self.cell_start = np.append(np.flatnonzero(first), len(sorted_keys)).astype(np.int64)
+        # per (i, j) column, its occupied cells: keys[col_start[c]:col_start[c + 1]]
+        n_cols = int(self.dims[0] * self.dims[1])
+        self.col_start = np.searchsorted(self.keys, np.arange(n_cols + 1, dtype=np.int64) * self.dims[2])
+
+
+@numba.njit(cache=True)
+def cell_keys(pts, lo, cell, dims):
+    """Cell key ``(i * dims[1] + j) * dims[2] + k`` of each point ``(N, 3)``."""
+    n = pts.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        ci = int((pts[i, 0] - lo[0]) / cell)
+        cj = int((pts[i, 1] - lo[1]) / cell)
+        ck = int((pts[i, 2] - lo[2]) / cell)
+        key[i] = (ci * dims[1] + cj) * dims[2] + ck
+    return key
+
+
+@numba.njit(cache=True, inline="always")
+def _lower_bound(keys, lo, hi, key):
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, inline="always")
+def cell_span(keys, cell_start, col_start, dims, i, j, k0, k1):
+    """``(q0, q1)``: the run of ``order`` holding the points of cells ``(i, j, k0..k1)``."""
+    col = i * dims[1] + j
+    lo, hi = col_start[col], col_start[col + 1]
+    if lo == hi or k0 > k1:
+        return 0, 0
+    row = col * dims[2]
+    a = _lower_bound(keys, lo, hi, row + k0)
+    b = _lower_bound(keys, a, hi, row + k1 + 1)
+    return cell_start[a], cell_start[b]
 
 
 @numba.njit(cache=True)
 def bucket_points(pts, lo, cell, dims):
-    """Counting sort of ``pts (N, 3)`` into cells: ``(order (N,), cell_start (n_cells + 1,))``."""
+    """Counting sort of ``pts (N, 3)`` into a dense grid: ``(order (N,), cell_start (n_cells + 1,))``."""
     n = pts.shape[0]
     key = np.empty(n, np.int64)
     for i in range(n):

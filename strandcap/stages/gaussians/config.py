@@ -18,10 +18,14 @@ class InitConfig:
         matte_threshold: a candidate must project inside the matte (above this) in every view
             that sees it unoccluded.
         scale_mm: initial standard deviation along the needle axis; the others are 1/4 of it.
-        subsurface: also sample down to ``max_distance_mm`` under the skin, with a visual hull
-            that ignores the mesh: the initialisation of a plain 3DGS, which knows no mesh.
-            False (the default) keeps every initial Gaussian outside the skin. The gate
-            ablation protocol (benchmarks/bench_stage1.py) starts both arms from this.
+        subsurface: also sample under the skin, with a visual hull that ignores the mesh: the
+            initialisation of a plain 3DGS, which knows no mesh. False (the default) keeps
+            every initial Gaussian outside the skin. The gate ablation protocol
+            (benchmarks/bench_stage1.py) starts both arms from this.
+        subsurface_mm: how far under the skin the subsurface start samples; None: as far as
+            ``max_distance_mm``. A plain 3DGS's start is bounded only by the mattes' visual
+            hull, which under a brow lying on the skin reaches several millimetres deep, far
+            beyond the brow preset's 2 mm standoff.
     """
 
     count: int = 20000
@@ -31,6 +35,7 @@ class InitConfig:
     matte_threshold: float = 0.3
     scale_mm: float = 0.25
     subsurface: bool = False
+    subsurface_mm: float | None = None
 
 
 @dataclass

@@ -70,7 +70,8 @@ def init_gaussians(
     bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
     pts = mesh.point_at(f, bary)
     nrm = mesh.normal_at(f, bary)
-    low = -cfg.max_distance_mm if cfg.subsurface else cfg.min_distance_mm
+    depth = cfg.max_distance_mm if cfg.subsurface_mm is None else cfg.subsurface_mm
+    low = -depth if cfg.subsurface else cfg.min_distance_mm
     lift = rng.uniform(low, cfg.max_distance_mm, n_cand)
     pts = pts + lift[:, None] * nrm
     # a mesh-agnostic hull (no occlusion by the head) for the plain-3DGS initialisation

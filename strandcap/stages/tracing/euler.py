@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from strandcap.core import Strands
-from strandcap.geometry.point_grid import PointGrid
+from strandcap.geometry.point_grid import PointGrid, cell_span
 from strandcap.stages.tracing.filtering import OrientedPoints
 
 
@@ -80,9 +80,10 @@ TRACE_PRESETS = {
 }
 
 
-# Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, origin,
-# cell, dims) and the parameters as P = (step, radius, cos_a, weighted, r_c, cos_sim, min_len,
-# crossing_aware), so every helper shares one signature.
+# Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, keys,
+# col_start, origin, cell, dims) (a sparse PointGrid) and the parameters as P = (step, radius, cos_a,
+# weighted, r_c, cos_sim, min_len, crossing_aware, lateral), so every helper shares one
+# signature.
 
 
 @numba.njit(cache=True)
@@ -90,7 +91,7 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
     """Opacity-weighted mean position/direction of alive points (every point when
     ``any_point``) within tau_r of q whose direction is within tau_a of v (eq. 8); count 0 if
     there are none."""
-    pts, dirs, alpha, order, start, origin, cell, dims = F
+    pts, dirs, alpha, order, start, keys, col_start, origin, cell, dims = F
     radius, cos_a, weighted, lateral = P[1], P[2], P[3], P[8]
     r2 = radius * radius
     inv_2s2 = 0.5 / (lateral * lateral) if lateral > 0 else 0.0
@@ -99,35 +100,35 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
     ci = int((qx - origin[0]) / cell)
     cj = int((qy - origin[1]) / cell)
     ck = int((qz - origin[2]) / cell)
+    c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
     for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
         for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
-            for c in range(max(ck - 1, 0), min(ck + 2, dims[2])):
-                cc = (a * dims[1] + b) * dims[2] + c
-                for q in range(start[cc], start[cc + 1]):
-                    k = order[q]
-                    if not (any_point or alive[k]):
-                        continue
-                    ex, ey, ez = pts[k, 0] - qx, pts[k, 1] - qy, pts[k, 2] - qz
-                    if ex * ex + ey * ey + ez * ez > r2:
-                        continue
-                    ux, uy, uz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
-                    cs = ux * vx + uy * vy + uz * vz
-                    if cs < 0:
-                        ux, uy, uz, cs = -ux, -uy, -uz, -cs
-                    if cs < cos_a:
-                        continue
-                    w = alpha[k] if weighted else 1.0
-                    if inv_2s2 > 0:  # favour the hair the path is on over its neighbours
-                        along = ex * vx + ey * vy + ez * vz
-                        w *= np.exp(-(ex * ex + ey * ey + ez * ez - along * along) * inv_2s2)
-                    sw += w
-                    mx += w * pts[k, 0]
-                    my += w * pts[k, 1]
-                    mz += w * pts[k, 2]
-                    dx += w * ux
-                    dy += w * uy
-                    dz += w * uz
-                    count += 1
+            q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
+            for q in range(q0, q1):
+                k = order[q]
+                if not (any_point or alive[k]):
+                    continue
+                ex, ey, ez = pts[k, 0] - qx, pts[k, 1] - qy, pts[k, 2] - qz
+                if ex * ex + ey * ey + ez * ez > r2:
+                    continue
+                ux, uy, uz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+                cs = ux * vx + uy * vy + uz * vz
+                if cs < 0:
+                    ux, uy, uz, cs = -ux, -uy, -uz, -cs
+                if cs < cos_a:
+                    continue
+                w = alpha[k] if weighted else 1.0
+                if inv_2s2 > 0:  # favour the hair the path is on over its neighbours
+                    along = ex * vx + ey * vy + ez * vz
+                    w *= np.exp(-(ex * ex + ey * ey + ez * ez - along * along) * inv_2s2)
+                sw += w
+                mx += w * pts[k, 0]
+                my += w * pts[k, 1]
+                mz += w * pts[k, 2]
+                dx += w * ux
+                dy += w * uy
+                dz += w * uz
+                count += 1
     if count == 0:
         return 0, qx, qy, qz, vx, vy, vz
     nd = np.sqrt(dx * dx + dy * dy + dz * dz)
@@ -173,7 +174,7 @@ def _pseudo_length(k, F, P, alive, max_steps):
 @numba.njit(cache=True)
 def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
     """Crossing-aware suppression around the accepted segment a-b (eq. 9)."""
-    pts, dirs, _, order, start, origin, cell, dims = F
+    pts, dirs, _, order, start, keys, col_start, origin, cell, dims = F
     r_c, cos_sim, min_len, crossing_aware = P[4], P[5], P[6], P[7]
     r2 = r_c * r_c
     abx, aby, abz = bx - ax, by - ay, bz - az
@@ -186,25 +187,24 @@ def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
     k1 = min(int((max(az, bz) + r_c - origin[2]) / cell), dims[2] - 1)
     for a in range(i0, i1 + 1):
         for b in range(j0, j1 + 1):
-            for c in range(k0, k1 + 1):
-                cc = (a * dims[1] + b) * dims[2] + c
-                for q in range(start[cc], start[cc + 1]):
-                    k = order[q]
-                    if not alive[k]:
-                        continue
-                    qx, qy, qz = pts[k, 0] - ax, pts[k, 1] - ay, pts[k, 2] - az
-                    t = 0.0
-                    if den > 0:
-                        t = min(max((qx * abx + qy * aby + qz * abz) / den, 0.0), 1.0)
-                    ex, ey, ez = qx - t * abx, qy - t * aby, qz - t * abz
-                    if ex * ex + ey * ey + ez * ez > r2:
-                        continue
-                    alive[k] = False  # redundant parallel support (or everything, the ablation)
-                    cs = abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz)
-                    if crossing_aware and cs < cos_sim:
-                        # a crossing candidate survives if its look-ahead reaches L_min
-                        if _pseudo_length(k, F, P, alive, look_steps) >= min_len:
-                            alive[k] = True
+            q0, q1 = cell_span(keys, start, col_start, dims, a, b, k0, k1)
+            for q in range(q0, q1):
+                k = order[q]
+                if not alive[k]:
+                    continue
+                qx, qy, qz = pts[k, 0] - ax, pts[k, 1] - ay, pts[k, 2] - az
+                t = 0.0
+                if den > 0:
+                    t = min(max((qx * abx + qy * aby + qz * abz) / den, 0.0), 1.0)
+                ex, ey, ez = qx - t * abx, qy - t * aby, qz - t * abz
+                if ex * ex + ey * ey + ez * ez > r2:
+                    continue
+                alive[k] = False  # redundant parallel support (or everything, the ablation)
+                cs = abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz)
+                if crossing_aware and cs < cos_sim:
+                    # a crossing candidate survives if its look-ahead reaches L_min
+                    if _pseudo_length(k, F, P, alive, look_steps) >= min_len:
+                        alive[k] = True
 
 
 @numba.njit(cache=True)
@@ -276,7 +276,18 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
     alpha = np.ascontiguousarray(op.opacity, np.float64)
     grid = PointGrid(pts, max(cfg.radius_mm, cfg.cylinder_mm))
     seeds = np.argsort(-alpha, kind="stable")  # the opacity priority queue
-    field = (pts, dirs, alpha, grid.order, grid.cell_start, grid.origin, float(grid.cell), grid.dims)
+    field = (
+        pts,
+        dirs,
+        alpha,
+        grid.order,
+        grid.cell_start,
+        grid.keys,
+        grid.col_start,
+        grid.origin,
+        float(grid.cell),
+        grid.dims,
+    )
     params = (
         float(cfg.step_mm),
         float(cfg.radius_mm),

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from strandcap.core import GaussianSet
-from strandcap.geometry.point_grid import PointGrid
+from strandcap.geometry.point_grid import PointGrid, cell_span
 
 
 @dataclass
@@ -137,8 +137,24 @@ def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = N
 
 @numba.njit(parallel=True, cache=True)
 def _mean_shift_step(
-    pts, dirs, alpha, grid_order, cell_start, origin, cell, dims, radius, sigma_p, sigma_d, lam, out_p, out_d
+    pts,
+    dirs,
+    alpha_w,
+    keys,
+    cell_start,
+    col_start,
+    origin,
+    cell,
+    dims,
+    radius,
+    sigma_p,
+    sigma_d,
+    out_p,
+    out_d,
 ):
+    """One Jacobi iteration over points given in grid order (``PointGrid.order``), so that a
+    cell's neighbours are contiguous in memory; the outputs are in that order too.
+    ``alpha_w`` is the opacity weight alpha^lambda per point."""
     n = pts.shape[0]
     inv2p = 1.0 / (2.0 * sigma_p * sigma_p)
     inv2d = 1.0 / (2.0 * sigma_d * sigma_d)
@@ -146,45 +162,42 @@ def _mean_shift_step(
     for i in numba.prange(n):
         px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
         dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-        w0 = alpha[i] ** lam  # self term: x_0 = p, v_0 = d
+        w0 = alpha_w[i]  # self term: x_0 = p, v_0 = d
         sw = w0
         spx, spy, spz = w0 * px, w0 * py, w0 * pz
         sdx, sdy, sdz = w0 * dx, w0 * dy, w0 * dz
         ci = int((px - origin[0]) / cell)
         cj = int((py - origin[1]) / cell)
         ck = int((pz - origin[2]) / cell)
+        c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
         for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
             for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
-                for c in range(max(ck - 1, 0), min(ck + 2, dims[2])):
-                    cc = (a * dims[1] + b) * dims[2] + c
-                    for q in range(cell_start[cc], cell_start[cc + 1]):
-                        k = grid_order[q]
-                        if k == i:
-                            continue
-                        mx, my, mz = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
-                        if mx * mx + my * my + mz * mz > r2:
-                            continue
-                        vx, vy, vz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
-                        vd = vx * dx + vy * dy + vz * dz
-                        if vd < 0:  # undirected: align the neighbour with d
-                            vx, vy, vz, vd = -vx, -vy, -vz, -vd
-                        if vd < 1e-3:
-                            continue  # parallel to the plane: no intersection
-                        # the neighbour's line mu + s v meets the plane (x - p) . d = 0
-                        s = -(mx * dx + my * dy + mz * dz) / vd
-                        xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
-                        ex, ey, ez = xx - px, xy - py, xz - pz
-                        theta = np.arccos(min(vd, 1.0))
-                        w = alpha[k] ** lam * np.exp(
-                            -(ex * ex + ey * ey + ez * ez) * inv2p - theta * theta * inv2d
-                        )
-                        sw += w
-                        spx += w * xx
-                        spy += w * xy
-                        spz += w * xz
-                        sdx += w * vx
-                        sdy += w * vy
-                        sdz += w * vz
+                q0, q1 = cell_span(keys, cell_start, col_start, dims, a, b, c0, c1)
+                for k in range(q0, q1):
+                    if k == i:
+                        continue
+                    mx, my, mz = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                    if mx * mx + my * my + mz * mz > r2:
+                        continue
+                    vx, vy, vz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+                    vd = vx * dx + vy * dy + vz * dz
+                    if vd < 0:  # undirected: align the neighbour with d
+                        vx, vy, vz, vd = -vx, -vy, -vz, -vd
+                    if vd < 1e-3:
+                        continue  # parallel to the plane: no intersection
+                    # the neighbour's line mu + s v meets the plane (x - p) . d = 0
+                    s = -(mx * dx + my * dy + mz * dz) / vd
+                    xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
+                    ex, ey, ez = xx - px, xy - py, xz - pz
+                    theta = np.arccos(min(vd, 1.0))
+                    w = alpha_w[k] * np.exp(-(ex * ex + ey * ey + ez * ez) * inv2p - theta * theta * inv2d)
+                    sw += w
+                    spx += w * xx
+                    spy += w * xy
+                    spz += w * xz
+                    sdx += w * vx
+                    sdy += w * vy
+                    sdz += w * vz
         out_p[i, 0], out_p[i, 1], out_p[i, 2] = spx / sw, spy / sw, spz / sw
         nd = np.sqrt(sdx * sdx + sdy * sdy + sdz * sdz)
         out_d[i, 0], out_d[i, 1], out_d[i, 2] = sdx / nd, sdy / nd, sdz / nd
@@ -195,28 +208,31 @@ def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
     Jacobi iterations (neighbours from the previous iteration)."""
     pts = np.ascontiguousarray(op.points, np.float64)
     dirs = np.ascontiguousarray(op.dirs, np.float64)
-    alpha = np.ascontiguousarray(op.opacity, np.float64)
     lam = cfg.opacity_exponent if cfg.opacity_weighting else 0.0
+    alpha_w = np.ascontiguousarray(op.opacity, np.float64) ** lam
     for _ in range(cfg.iterations):
         grid = PointGrid(pts, cfg.radius_mm)
+        order = grid.order
+        pts, dirs, alpha_sorted = pts[order], dirs[order], alpha_w[order]
         out_p, out_d = np.empty_like(pts), np.empty_like(dirs)
         _mean_shift_step(
             pts,
             dirs,
-            alpha,
-            grid.order,
+            alpha_sorted,
+            grid.keys,
             grid.cell_start,
+            grid.col_start,
             grid.origin,
             grid.cell,
             grid.dims,
             cfg.radius_mm,
             cfg.sigma_p_mm,
             np.radians(cfg.sigma_d_deg),
-            lam,
             out_p,
             out_d,
         )
-        pts, dirs = out_p, out_d
+        pts, dirs = np.empty_like(out_p), np.empty_like(out_d)
+        pts[order], dirs[order] = out_p, out_d
     return OrientedPoints(pts, dirs, op.opacity, op.parent)
 
 

@@ -15,12 +15,15 @@ monotonicity tests), keeping the longer strand plus the shorter one's remainder.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
+from strandcap.geometry.point_grid import PointGrid, cell_span
 
 
 @dataclass
@@ -215,18 +218,188 @@ def _assemble(s: Strands, partner: np.ndarray) -> Strands:
                 break
             cur, end_in = nxt // 2, nxt % 2
         chains.append(chain)
+    seg = polyline.segment_lengths(s.points, s.offsets)
+    spacing = float(np.median(seg)) if len(seg) else 0.0
     polys = []
     for chain in chains:
         parts = [s.strand(i) if fwd else s.strand(i)[::-1] for i, fwd in chain]
+        if spacing > 0:
+            parts = _fill_gaps(parts, spacing)
         polys.append(np.concatenate(parts))
     return Strands.from_list(polys)
 
 
+def _fill_gaps(parts: list[np.ndarray], spacing: float) -> list[np.ndarray]:
+    """Points on the straight link between consecutive parts, ``spacing`` mm apart (the
+    geometry is unchanged; the joined strand stays evenly sampled, so that the overlap tests,
+    whose reach grows with the longest segment, stay as tight as the tracing step)."""
+    out = [parts[0]]
+    for p in parts[1:]:
+        a, b = out[-1][-1], p[0]
+        n = int(np.ceil(np.linalg.norm(b - a) / spacing - 0.5))
+        if n > 1:
+            t = (np.arange(1, n) / n)[:, None]
+            out.append((a + t * (b - a)).astype(p.dtype))
+        out.append(p)
+    return out
+
+
+def _overlap_reach(s: Strands, cfg: StitchConfig) -> float:
+    """Search radius of the overlap tests: ``enclosed_mm`` plus half the longest segment (a
+    point within enclosed_mm of a polyline lies that close to one of its vertices)."""
+    seg = polyline.segment_lengths(s.points, s.offsets)  # within strands only
+    return cfg.enclosed_mm + 0.5 * (float(seg.max()) if len(seg) else 0.0)
+
+
 def _overlap_runs(s: Strands, cfg: StitchConfig):
-    """Where each strand runs along a longer one (proximity within ``enclosed_mm``, tangents
-    within ``enclosed_deg``). Per (short, long) pair: the number of covered points of the short
-    strand, its first/last covered point, the matching positions on the long strand, and
-    whether those positions are monotonic (projection monotonicity). None if no pair."""
+    """Where each strand runs along a longer one (proximity within the overlap reach, tangents
+    within ``enclosed_deg``). Per (short, long) pair, sorted by (short, long): the number of
+    covered points of the short strand, its first/last covered point, the matching positions
+    on the long strand (each covered point's closest point there), and whether those positions
+    are monotonic (projection monotonicity). None if no pair.
+
+    One compiled pass per strand over a :class:`PointGrid` of all points (every neighbour
+    within reach), in threads; :func:`_overlap_runs_reference` is the plain numpy version."""
+    if s.n_strands < 2:
+        return None
+    pts = np.ascontiguousarray(s.points, np.float64)
+    tan = np.ascontiguousarray(s.tangents(), np.float64)
+    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    length = s.arc_lengths().astype(np.float64)
+    reach = _overlap_reach(s, cfg)
+    grid = PointGrid(pts, reach)
+    cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
+    cells = (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims)
+    args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t, cells)
+    # the compiled chunks release the GIL: threads share the strands in contiguous ranges
+    workers = numba.get_num_threads()
+    bounds = np.linspace(0, s.n_strands, 8 * workers + 1).astype(np.int64)
+    with ThreadPoolExecutor(workers) as pool:
+        parts = list(pool.map(lambda lo, hi: _overlap_chunk(lo, hi, *args), bounds[:-1], bounds[1:]))
+    rec = np.concatenate(parts)
+    if not len(rec):
+        return None
+    count = rec[:, 2]
+    return {
+        "short": rec[:, 0],
+        "long": rec[:, 1],
+        "count": count,
+        "s_first": rec[:, 3],
+        "s_last": rec[:, 4],
+        "t_first": rec[:, 5],
+        "t_last": rec[:, 6],
+        "monotonic": rec[:, 7] >= 0.9 * np.maximum(count - 1, 1),
+    }
+
+
+@numba.njit(cache=True, nogil=True)
+def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, grid):
+    """Strands ``a_lo..a_hi - 1`` (one thread's share): for each point, the closest point of
+    every longer strand within reach with tangents within ``cos_t``, reduced per pair in the
+    short strand's point order. Rows ``(A, B, count, s_first, s_last, t_first, t_last,
+    max(up, down))``, sorted by (A, B)."""
+    rec = np.empty((1024, 8), np.int64)
+    n = 0
+    for a_id in range(a_lo, a_hi):
+        pb, pc = _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid)
+        if n + len(pb) > rec.shape[0]:
+            grown = np.empty((2 * (n + len(pb)), 8), np.int64)
+            grown[:n] = rec[:n]
+            rec = grown
+        srt = np.argsort(pb)
+        for w in range(len(pb)):
+            x = srt[w]
+            rec[n, 0], rec[n, 1], rec[n, 2] = a_id, pb[x], pc[x, 0]
+            rec[n, 3], rec[n, 4], rec[n, 5], rec[n, 6] = pc[x, 1], pc[x, 2], pc[x, 3], pc[x, 4]
+            rec[n, 7] = max(pc[x, 6], pc[x, 7])
+            n += 1
+    return rec[:n].copy()
+
+
+@numba.njit(cache=True)
+def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid):
+    """Partners of strand ``a_id``: ``(ids (P,), records (P, 8))``, a record holding count,
+    first / last covered point, t at those, the last t, and the up / down step counts."""
+    order, start, keys, col_start, origin, cell, dims = grid
+    o0, o1 = offsets[a_id], offsets[a_id + 1]
+    la = length[a_id]
+    pb = np.empty(16, np.int64)
+    pc = np.zeros((16, 8), np.int64)
+    n_p = 0
+    nb_b = np.empty(64, np.int64)  # this point's candidates: partner, best d2, its position
+    nb_d = np.empty(64, np.float64)
+    nb_t = np.empty(64, np.int64)
+    for r in range(o0, o1):
+        px, py, pz = pts[r, 0], pts[r, 1], pts[r, 2]
+        ci = int((px - origin[0]) / cell)
+        cj = int((py - origin[1]) / cell)
+        ck = int((pz - origin[2]) / cell)
+        c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
+        m = 0
+        for i in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+            for j in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+                q0, q1 = cell_span(keys, start, col_start, dims, i, j, c0, c1)
+                for q in range(q0, q1):
+                    k = order[q]
+                    b_id = sid[k]
+                    if b_id == a_id or length[b_id] <= la:
+                        continue
+                    ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 > r2:
+                        continue
+                    ct = tan[r, 0] * tan[k, 0] + tan[r, 1] * tan[k, 1] + tan[r, 2] * tan[k, 2]
+                    if abs(ct) <= cos_t:
+                        continue
+                    t = k - offsets[b_id]
+                    found = -1
+                    for u in range(m):
+                        if nb_b[u] == b_id:
+                            found = u
+                            break
+                    if found < 0:
+                        if m == nb_b.shape[0]:
+                            nb_b = np.concatenate((nb_b, np.empty(m, np.int64)))
+                            nb_d = np.concatenate((nb_d, np.empty(m, np.float64)))
+                            nb_t = np.concatenate((nb_t, np.empty(m, np.int64)))
+                        nb_b[m], nb_d[m], nb_t[m] = b_id, d2, t
+                        m = m + 1
+                    elif d2 < nb_d[found] or (d2 == nb_d[found] and t < nb_t[found]):
+                        nb_d[found], nb_t[found] = d2, t
+        at = r - o0
+        for u in range(m):
+            b_id, t = nb_b[u], nb_t[u]
+            found = -1
+            for w in range(n_p):
+                if pb[w] == b_id:
+                    found = w
+                    break
+            if found < 0:
+                if n_p == pb.shape[0]:
+                    pb = np.concatenate((pb, np.empty(n_p, np.int64)))
+                    grown = np.zeros((2 * n_p, 8), np.int64)
+                    grown[:n_p] = pc
+                    pc = grown
+                pb[n_p] = b_id
+                pc[n_p, 0], pc[n_p, 1], pc[n_p, 2], pc[n_p, 3] = 1, at, at, t
+                pc[n_p, 4], pc[n_p, 5], pc[n_p, 6], pc[n_p, 7] = t, t, 0, 0
+                n_p = n_p + 1
+            else:
+                step = t - pc[found, 5]
+                if step > 0:
+                    pc[found, 6] += 1
+                elif step < 0:
+                    pc[found, 7] += 1
+                pc[found, 0] += 1
+                pc[found, 2] = at
+                pc[found, 4] = t
+                pc[found, 5] = t
+    return pb[:n_p].copy(), pc[:n_p].copy()
+
+
+def _overlap_runs_reference(s: Strands, cfg: StitchConfig):
+    """Plain numpy version of :func:`_overlap_runs` (a KD-tree query of every neighbour within
+    reach, then sorts), for tests."""
     if s.n_strands < 2:
         return None
     pts = s.points.astype(np.float64)
@@ -234,9 +407,8 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
     sid = np.repeat(np.arange(s.n_strands), s.counts)
     pos = np.arange(s.n_points) - s.offsets[:-1][sid]
     length = s.arc_lengths()
-    seg = polyline.segment_lengths(s.points, s.offsets)  # within strands only
-    reach = cfg.enclosed_mm + 0.5 * (float(seg.max()) if len(seg) else 0.0)
-    dist, idx = cKDTree(pts).query(pts, k=min(12, s.n_points), distance_upper_bound=reach, workers=-1)
+    reach = _overlap_reach(s, cfg)
+    dist, idx = cKDTree(pts).query(pts, k=s.n_points, distance_upper_bound=reach)
     rows = np.broadcast_to(np.arange(s.n_points)[:, None], idx.shape)
     ok = np.isfinite(dist)
     rows, idx = rows[ok], idx[ok]
