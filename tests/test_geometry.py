@@ -112,3 +112,30 @@ def test_compiled_resampling_matches_the_numpy_reference():
         ref_p, ref_o = polyline.resample_spacing(pts.astype(np.float64), offsets, h)
         np.testing.assert_array_equal(fast_o, ref_o)
         np.testing.assert_allclose(fast_p, ref_p, atol=1e-9)
+
+
+@pytest.mark.parametrize("cell", [0.2, 0.35])
+def test_sparse_point_grid_finds_exactly_the_points_within_reach(cell):
+    """Points on a thin curved shell (mostly empty box) plus far outliers: the 3^3-cell runs of
+    ``cell_span`` hold every point within ``cell`` of a query, and each point exactly once."""
+    from strandcap.geometry.point_grid import PointGrid, cell_span
+
+    rng = np.random.default_rng(5)
+    u = rng.uniform(-1, 1, (3000, 2))
+    shell = np.c_[20 * u, 0.3 * rng.normal(size=3000) + 2 * np.sin(u[:, 0] * 3)]
+    pts = np.vstack([shell, [[-60.0, 40.0, 9.0], [70.0, -50.0, -8.0]]])
+    grid = PointGrid(pts, cell)
+    assert grid.cell == cell  # no growth: only occupied cells are stored
+    assert len(grid.keys) < np.prod(grid.dims) / 100
+    queries = np.vstack([pts[::37], [[-60.0, 40.1, 9.0], [500.0, 0.0, 0.0]]])
+    for q in queries:
+        ci, cj, ck = ((q - grid.origin) // grid.cell).astype(int)
+        seen = []
+        for a in range(max(ci - 1, 0), min(ci + 2, grid.dims[0])):
+            for b in range(max(cj - 1, 0), min(cj + 2, grid.dims[1])):
+                k0, k1 = max(ck - 1, 0), min(ck + 1, grid.dims[2] - 1)
+                q0, q1 = cell_span(grid.keys, grid.cell_start, grid.col_start, grid.dims, a, b, k0, k1)
+                seen.extend(grid.order[q0:q1].tolist())
+        assert len(seen) == len(set(seen))
+        near = set(np.flatnonzero(np.linalg.norm(pts - q, axis=1) <= cell).tolist())
+        assert near <= set(seen)
