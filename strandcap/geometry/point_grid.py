@@ -44,16 +44,7 @@ class PointGrid:
             cell *= 1.5
         self.origin, self.cell = lo, cell
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
-        key = cell_keys(pts, lo, cell, self.dims)
-        self.order = np.argsort(key, kind="stable")
-        sorted_keys = key[self.order]
-        first = np.ones(len(sorted_keys), bool)
-        first[1:] = sorted_keys[1:] != sorted_keys[:-1]
-        self.keys = np.ascontiguousarray(sorted_keys[first])
-        self.cell_start = np.append(np.flatnonzero(first), len(sorted_keys)).astype(np.int64)
-        # per (i, j) column, its occupied cells: keys[col_start[c]:col_start[c + 1]]
-        n_cols = int(self.dims[0] * self.dims[1])
-        self.col_start = np.searchsorted(self.keys, np.arange(n_cols + 1, dtype=np.int64) * self.dims[2])
+        self.order, self.keys, self.cell_start, self.col_start = _build_sparse(pts, lo, cell, self.dims)
 
 
 @numba.njit(cache=True)
@@ -67,6 +58,45 @@ def cell_keys(pts, lo, cell, dims):
         ck = int((pts[i, 2] - lo[2]) / cell)
         key[i] = (ci * dims[1] + cj) * dims[2] + ck
     return key
+
+
+@numba.njit(cache=True)
+def _build_sparse(pts, lo, cell, dims):
+    """``(order, keys, cell_start, col_start)`` of :class:`PointGrid`: a counting sort of the
+    points by (i, j) column, then a stable sort by k inside each column."""
+    key = cell_keys(pts, lo, cell, dims)
+    n = key.shape[0]
+    n_cols = dims[0] * dims[1]
+    col_count = np.zeros(n_cols + 1, np.int64)
+    for p in range(n):
+        col_count[key[p] // dims[2] + 1] += 1
+    for c in range(n_cols):
+        col_count[c + 1] += col_count[c]
+    fill = col_count[:-1].copy()
+    order = np.empty(n, np.int64)
+    for p in range(n):
+        c = key[p] // dims[2]
+        order[fill[c]] = p
+        fill[c] += 1
+    n_keys = 0
+    keys = np.empty(n, np.int64)
+    cell_start = np.empty(n + 1, np.int64)
+    col_start = np.empty(n_cols + 1, np.int64)
+    for c in range(n_cols):
+        a, b = col_count[c], col_count[c + 1]
+        col_start[c] = n_keys
+        if b - a > 1:
+            seg = order[a:b].copy()
+            srt = np.argsort(key[seg], kind="mergesort")  # stable: input order within a cell
+            order[a:b] = seg[srt]
+        for q in range(a, b):
+            if q == a or key[order[q]] != key[order[q - 1]]:
+                keys[n_keys] = key[order[q]]
+                cell_start[n_keys] = q
+                n_keys += 1
+    col_start[n_cols] = n_keys
+    cell_start[n_keys] = n
+    return order, keys[:n_keys].copy(), cell_start[: n_keys + 1].copy(), col_start
 
 
 @numba.njit(cache=True, inline="always")
