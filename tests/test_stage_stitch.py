@@ -96,8 +96,9 @@ def test_compiled_overlap_runs_match_the_numpy_reference():
         p = np.stack([t, 0.1 * lane + 0.05 * np.sin(t + lane), 0.02 * rng.normal(size=len(t))], 1)
         polys.append(p[::-1] if rng.random() < 0.5 else p)
     s = Strands.from_list(polys)
-    cfg = StitchConfig()
-    fast, ref = _overlap_runs(s, cfg), _overlap_runs_reference(s, cfg)
-    assert len(ref["short"]) > 50
-    for key in ref:
-        np.testing.assert_array_equal(fast[key], ref[key], err_msg=key)
+    for k in (12, 4, s.n_points):  # the default, a tight cap, every point within reach
+        cfg = StitchConfig(overlap_neighbours=k)
+        fast, ref = _overlap_runs(s, cfg), _overlap_runs_reference(s, cfg)
+        assert len(ref["short"]) > 20
+        for key in ref:
+            np.testing.assert_array_equal(fast[key], ref[key], err_msg=f"{key}, k={k}")

@@ -37,6 +37,12 @@ class StitchConfig:
             tangents within enclosed_deg and in monotonic order along it.
         min_overlap_points: OverlapMerge fuses two strands whose ends run together over at
             least this many points.
+        overlap_neighbours: the overlap tests look at each point's this many nearest points
+            (itself and its own strand's included) within reach. 12, the value every figure in
+            benchmarks/README.md was measured with: on the eyebrow demo, taking every point
+            within reach pruned to 5,969 strands and F1 / SC 0.889 / 0.778, against 7,606 and
+            0.903 / 0.783 (dense coarse traces hold many near-duplicates, and the nearer ones
+            are the better aligned).
         min_change_fraction: stop early once a round changes fewer than this fraction of the
             strands (later rounds only touch a handful and cost as much as the first; on the
             eyebrow demo 0.01 instead of 0.001 gave the same F1/SC in a third of the time).
@@ -54,6 +60,7 @@ class StitchConfig:
     enclosed_fraction: float = 0.9
     min_overlap_points: int = 3
     min_change_fraction: float = 0.01
+    overlap_neighbours: int = 12
 
 
 #: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
@@ -252,14 +259,18 @@ def _overlap_reach(s: Strands, cfg: StitchConfig) -> float:
 
 
 def _overlap_runs(s: Strands, cfg: StitchConfig):
-    """Where each strand runs along a longer one (proximity within the overlap reach, tangents
+    """Where each strand runs along a longer one (proximity among each point's nearest
+    ``cfg.overlap_neighbours`` within the overlap reach, tangents
     within ``enclosed_deg``). Per (short, long) pair, sorted by (short, long): the number of
     covered points of the short strand, its first/last covered point, the matching positions
     on the long strand (each covered point's closest point there), and whether those positions
     are monotonic (projection monotonicity). None if no pair.
 
-    One compiled pass per strand over a :class:`PointGrid` of all points (every neighbour
-    within reach), in threads; :func:`_overlap_runs_reference` is the plain numpy version."""
+    One compiled pass per strand over a :class:`PointGrid` of all points (the nearest
+    ``cfg.overlap_neighbours`` within reach), in threads; :func:`_overlap_runs_reference` is
+    the plain numpy version."""
+    if cfg.overlap_neighbours < 1:
+        raise ValueError(f"overlap_neighbours must be at least 1, got {cfg.overlap_neighbours}")
     if s.n_strands < 2:
         return None
     pts = np.ascontiguousarray(s.points, np.float64)
@@ -270,7 +281,8 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
     grid = PointGrid(pts, reach)
     cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
     cells = (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims)
-    args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t, cells)
+    args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t)
+    args += (int(cfg.overlap_neighbours), cells)
     # the compiled chunks release the GIL: threads share the strands in contiguous ranges
     workers = numba.get_num_threads()
     bounds = np.linspace(0, s.n_strands, 8 * workers + 1).astype(np.int64)
@@ -293,7 +305,7 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
 
 
 @numba.njit(cache=True, nogil=True)
-def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, grid):
+def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
     """Strands ``a_lo..a_hi - 1`` (one thread's share): for each point, the closest point of
     every longer strand within reach with tangents within ``cos_t``, reduced per pair in the
     short strand's point order. Rows ``(A, B, count, s_first, s_last, t_first, t_last,
@@ -301,7 +313,7 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, grid):
     rec = np.empty((1024, 8), np.int64)
     n = 0
     for a_id in range(a_lo, a_hi):
-        pb, pc = _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid)
+        pb, pc = _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid)
         if n + len(pb) > rec.shape[0]:
             grown = np.empty((2 * (n + len(pb)), 8), np.int64)
             grown[:n] = rec[:n]
@@ -317,7 +329,7 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, grid):
 
 
 @numba.njit(cache=True)
-def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid):
+def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
     """Partners of strand ``a_id``: ``(ids (P,), records (P, 8))``, a record holding count,
     first / last covered point, t at those, the last t, and the up / down step counts."""
     order, start, keys, col_start, origin, cell, dims = grid
@@ -326,6 +338,8 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid):
     pb = np.empty(16, np.int64)
     pc = np.zeros((16, 8), np.int64)
     n_p = 0
+    near_k = np.empty(max(n_nearest, 1), np.int64)
+    near_d = np.empty(max(n_nearest, 1), np.float64)
     nb_b = np.empty(64, np.int64)  # this point's candidates: partner, best d2, its position
     nb_d = np.empty(64, np.float64)
     nb_t = np.empty(64, np.int64)
@@ -335,37 +349,46 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid):
         cj = int((py - origin[1]) / cell)
         ck = int((pz - origin[2]) / cell)
         c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
-        m = 0
+        n_near = 0  # the nearest ``n_nearest`` points within reach, sorted by distance
         for i in range(max(ci - 1, 0), min(ci + 2, dims[0])):
             for j in range(max(cj - 1, 0), min(cj + 2, dims[1])):
                 q0, q1 = cell_span(keys, start, col_start, dims, i, j, c0, c1)
                 for q in range(q0, q1):
                     k = order[q]
-                    b_id = sid[k]
-                    if b_id == a_id or length[b_id] <= la:
-                        continue
                     ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
                     d2 = ex * ex + ey * ey + ez * ez
-                    if d2 > r2:
+                    if d2 > r2 or (n_near == n_nearest and d2 >= near_d[n_near - 1]):
                         continue
-                    ct = tan[r, 0] * tan[k, 0] + tan[r, 1] * tan[k, 1] + tan[r, 2] * tan[k, 2]
-                    if abs(ct) <= cos_t:
-                        continue
-                    t = k - offsets[b_id]
-                    found = -1
-                    for u in range(m):
-                        if nb_b[u] == b_id:
-                            found = u
-                            break
-                    if found < 0:
-                        if m == nb_b.shape[0]:
-                            nb_b = np.concatenate((nb_b, np.empty(m, np.int64)))
-                            nb_d = np.concatenate((nb_d, np.empty(m, np.float64)))
-                            nb_t = np.concatenate((nb_t, np.empty(m, np.int64)))
-                        nb_b[m], nb_d[m], nb_t[m] = b_id, d2, t
-                        m = m + 1
-                    elif d2 < nb_d[found] or (d2 == nb_d[found] and t < nb_t[found]):
-                        nb_d[found], nb_t[found] = d2, t
+                    u = min(n_near, n_nearest - 1)  # insertion into the sorted buffer
+                    while u > 0 and near_d[u - 1] > d2:
+                        near_d[u], near_k[u] = near_d[u - 1], near_k[u - 1]
+                        u -= 1
+                    near_d[u], near_k[u] = d2, k
+                    n_near = min(n_near + 1, n_nearest)
+        m = 0
+        for u_near in range(n_near):
+            k, d2 = near_k[u_near], near_d[u_near]
+            b_id = sid[k]
+            if b_id == a_id or length[b_id] <= la:
+                continue
+            ct = tan[r, 0] * tan[k, 0] + tan[r, 1] * tan[k, 1] + tan[r, 2] * tan[k, 2]
+            if abs(ct) <= cos_t:
+                continue
+            t = k - offsets[b_id]
+            found = -1
+            for u in range(m):
+                if nb_b[u] == b_id:
+                    found = u
+                    break
+            if found < 0:
+                if m == nb_b.shape[0]:
+                    nb_b = np.concatenate((nb_b, np.empty(m, np.int64)))
+                    nb_d = np.concatenate((nb_d, np.empty(m, np.float64)))
+                    nb_t = np.concatenate((nb_t, np.empty(m, np.int64)))
+                nb_b[m], nb_d[m], nb_t[m] = b_id, d2, t
+                m = m + 1
+            elif d2 < nb_d[found] or (d2 == nb_d[found] and t < nb_t[found]):
+                nb_d[found], nb_t[found] = d2, t
         at = r - o0
         for u in range(m):
             b_id, t = nb_b[u], nb_t[u]
@@ -398,8 +421,8 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, grid):
 
 
 def _overlap_runs_reference(s: Strands, cfg: StitchConfig):
-    """Plain numpy version of :func:`_overlap_runs` (a KD-tree query of every neighbour within
-    reach, then sorts), for tests."""
+    """Plain numpy version of :func:`_overlap_runs` (a KD-tree query of the nearest
+    ``overlap_neighbours`` within reach, then sorts), for tests."""
     if s.n_strands < 2:
         return None
     pts = s.points.astype(np.float64)
@@ -408,7 +431,8 @@ def _overlap_runs_reference(s: Strands, cfg: StitchConfig):
     pos = np.arange(s.n_points) - s.offsets[:-1][sid]
     length = s.arc_lengths()
     reach = _overlap_reach(s, cfg)
-    dist, idx = cKDTree(pts).query(pts, k=s.n_points, distance_upper_bound=reach)
+    k = min(cfg.overlap_neighbours, s.n_points)
+    dist, idx = cKDTree(pts).query(pts, k=k, distance_upper_bound=reach)
     rows = np.broadcast_to(np.arange(s.n_points)[:, None], idx.shape)
     ok = np.isfinite(dist)
     rows, idx = rows[ok], idx[ok]
