@@ -127,12 +127,7 @@ def cell_span(keys, cell_start, col_start, dims, i, j, k0, k1):
 def bucket_points(pts, lo, cell, dims):
     """Counting sort of ``pts (N, 3)`` into a dense grid: ``(order (N,), cell_start (n_cells + 1,))``."""
     n = pts.shape[0]
-    key = np.empty(n, np.int64)
-    for i in range(n):
-        ci = int((pts[i, 0] - lo[0]) / cell)
-        cj = int((pts[i, 1] - lo[1]) / cell)
-        ck = int((pts[i, 2] - lo[2]) / cell)
-        key[i] = (ci * dims[1] + cj) * dims[2] + ck
+    key = cell_keys(pts, lo, cell, dims)
     n_cells = dims[0] * dims[1] * dims[2]
     start = np.zeros(n_cells + 1, np.int64)
     for i in range(n):

@@ -328,6 +328,15 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_near
     return rec[:n].copy()
 
 
+@numba.njit(cache=True, inline="always")
+def _find(ids, n, value):
+    """Index of ``value`` among ``ids[:n]``, or -1 (a strand meets a few dozen others)."""
+    for u in range(n):
+        if ids[u] == value:
+            return u
+    return -1
+
+
 @numba.njit(cache=True)
 def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
     """Partners of strand ``a_id``: ``(ids (P,), records (P, 8))``, a record holding count,
@@ -375,11 +384,7 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
             if abs(ct) <= cos_t:
                 continue
             t = k - offsets[b_id]
-            found = -1
-            for u in range(m):
-                if nb_b[u] == b_id:
-                    found = u
-                    break
+            found = _find(nb_b, m, b_id)
             if found < 0:
                 if m == nb_b.shape[0]:
                     nb_b = np.concatenate((nb_b, np.empty(m, np.int64)))
@@ -392,11 +397,7 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
         at = r - o0
         for u in range(m):
             b_id, t = nb_b[u], nb_t[u]
-            found = -1
-            for w in range(n_p):
-                if pb[w] == b_id:
-                    found = w
-                    break
+            found = _find(pb, n_p, b_id)
             if found < 0:
                 if n_p == pb.shape[0]:
                     pb = np.concatenate((pb, np.empty(n_p, np.int64)))
