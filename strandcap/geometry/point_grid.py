@@ -67,17 +67,7 @@ def _build_sparse(pts, lo, cell, dims):
     key = cell_keys(pts, lo, cell, dims)
     n = key.shape[0]
     n_cols = dims[0] * dims[1]
-    col_count = np.zeros(n_cols + 1, np.int64)
-    for p in range(n):
-        col_count[key[p] // dims[2] + 1] += 1
-    for c in range(n_cols):
-        col_count[c + 1] += col_count[c]
-    fill = col_count[:-1].copy()
-    order = np.empty(n, np.int64)
-    for p in range(n):
-        c = key[p] // dims[2]
-        order[fill[c]] = p
-        fill[c] += 1
+    order, col_count = _counting_sort(key // dims[2], n_cols)
     n_keys = 0
     keys = np.empty(n, np.int64)
     cell_start = np.empty(n + 1, np.int64)
@@ -97,6 +87,12 @@ def _build_sparse(pts, lo, cell, dims):
     col_start[n_cols] = n_keys
     cell_start[n_keys] = n
     return order, keys[:n_keys].copy(), cell_start[: n_keys + 1].copy(), col_start
+
+
+@numba.njit(cache=True, inline="always")
+def cell_of(x, y, z, origin, cell):
+    """``(i, j, k)`` of the cell holding the point (x, y, z) (may lie outside the grid)."""
+    return int((x - origin[0]) / cell), int((y - origin[1]) / cell), int((z - origin[2]) / cell)
 
 
 @numba.njit(cache=True, inline="always")
@@ -124,19 +120,24 @@ def cell_span(keys, cell_start, col_start, dims, i, j, k0, k1):
 
 
 @numba.njit(cache=True)
-def bucket_points(pts, lo, cell, dims):
-    """Counting sort of ``pts (N, 3)`` into a dense grid: ``(order (N,), cell_start (n_cells + 1,))``."""
-    n = pts.shape[0]
-    key = cell_keys(pts, lo, cell, dims)
-    n_cells = dims[0] * dims[1] * dims[2]
-    start = np.zeros(n_cells + 1, np.int64)
+def _counting_sort(bucket, n_buckets):
+    """Stable counting sort of items by ``bucket (N,)`` in ``[0, n_buckets)``:
+    ``(order (N,), start (n_buckets + 1,))``, bucket b's items being ``order[start[b]:start[b + 1]]``."""
+    n = bucket.shape[0]
+    start = np.zeros(n_buckets + 1, np.int64)
     for i in range(n):
-        start[key[i] + 1] += 1
-    for c in range(n_cells):
+        start[bucket[i] + 1] += 1
+    for c in range(n_buckets):
         start[c + 1] += start[c]
     fill = start[:-1].copy()
     order = np.empty(n, np.int64)
     for i in range(n):
-        order[fill[key[i]]] = i
-        fill[key[i]] += 1
+        order[fill[bucket[i]]] = i
+        fill[bucket[i]] += 1
     return order, start
+
+
+@numba.njit(cache=True)
+def bucket_points(pts, lo, cell, dims):
+    """Counting sort of ``pts (N, 3)`` into a dense grid: ``(order (N,), cell_start (n_cells + 1,))``."""
+    return _counting_sort(cell_keys(pts, lo, cell, dims), dims[0] * dims[1] * dims[2])

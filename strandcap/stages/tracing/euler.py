@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from strandcap.core import Strands
-from strandcap.geometry.point_grid import PointGrid, cell_span
+from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
 from strandcap.stages.tracing.filtering import OrientedPoints
 
 
@@ -97,9 +97,7 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
     inv_2s2 = 0.5 / (lateral * lateral) if lateral > 0 else 0.0
     sw = mx = my = mz = dx = dy = dz = 0.0
     count = 0
-    ci = int((qx - origin[0]) / cell)
-    cj = int((qy - origin[1]) / cell)
-    ck = int((qz - origin[2]) / cell)
+    ci, cj, ck = cell_of(qx, qy, qz, origin, cell)
     c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
     for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
         for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):

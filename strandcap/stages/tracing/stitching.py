@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
-from strandcap.geometry.point_grid import PointGrid, cell_span
+from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
 
 
 @dataclass
@@ -323,7 +323,7 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_near
             x = srt[w]
             rec[n, 0], rec[n, 1], rec[n, 2] = a_id, pb[x], pc[x, 0]
             rec[n, 3], rec[n, 4], rec[n, 5], rec[n, 6] = pc[x, 1], pc[x, 2], pc[x, 3], pc[x, 4]
-            rec[n, 7] = max(pc[x, 6], pc[x, 7])
+            rec[n, 7] = max(pc[x, 5], pc[x, 6])
             n += 1
     return rec[:n].copy()
 
@@ -339,13 +339,13 @@ def _find(ids, n, value):
 
 @numba.njit(cache=True)
 def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
-    """Partners of strand ``a_id``: ``(ids (P,), records (P, 8))``, a record holding count,
-    first / last covered point, t at those, the last t, and the up / down step counts."""
+    """Partners of strand ``a_id``: ``(ids (P,), records (P, 7))``, a record holding count,
+    first / last covered point, t at those, and the up / down step counts."""
     order, start, keys, col_start, origin, cell, dims = grid
     o0, o1 = offsets[a_id], offsets[a_id + 1]
     la = length[a_id]
     pb = np.empty(16, np.int64)
-    pc = np.zeros((16, 8), np.int64)
+    pc = np.zeros((16, 7), np.int64)
     n_p = 0
     near_k = np.empty(max(n_nearest, 1), np.int64)
     near_d = np.empty(max(n_nearest, 1), np.float64)
@@ -354,9 +354,7 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
     nb_t = np.empty(64, np.int64)
     for r in range(o0, o1):
         px, py, pz = pts[r, 0], pts[r, 1], pts[r, 2]
-        ci = int((px - origin[0]) / cell)
-        cj = int((py - origin[1]) / cell)
-        ck = int((pz - origin[2]) / cell)
+        ci, cj, ck = cell_of(px, py, pz, origin, cell)
         c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
         n_near = 0  # the nearest ``n_nearest`` points within reach, sorted by distance
         for i in range(max(ci - 1, 0), min(ci + 2, dims[0])):
@@ -401,23 +399,22 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
             if found < 0:
                 if n_p == pb.shape[0]:
                     pb = np.concatenate((pb, np.empty(n_p, np.int64)))
-                    grown = np.zeros((2 * n_p, 8), np.int64)
+                    grown = np.zeros((2 * n_p, 7), np.int64)
                     grown[:n_p] = pc
                     pc = grown
                 pb[n_p] = b_id
-                pc[n_p, 0], pc[n_p, 1], pc[n_p, 2], pc[n_p, 3] = 1, at, at, t
-                pc[n_p, 4], pc[n_p, 5], pc[n_p, 6], pc[n_p, 7] = t, t, 0, 0
+                pc[n_p, 0], pc[n_p, 1], pc[n_p, 2] = 1, at, at
+                pc[n_p, 3], pc[n_p, 4], pc[n_p, 5], pc[n_p, 6] = t, t, 0, 0
                 n_p = n_p + 1
             else:
-                step = t - pc[found, 5]
+                step = t - pc[found, 4]  # t at the last covered point
                 if step > 0:
-                    pc[found, 6] += 1
+                    pc[found, 5] += 1
                 elif step < 0:
-                    pc[found, 7] += 1
+                    pc[found, 6] += 1
                 pc[found, 0] += 1
                 pc[found, 2] = at
                 pc[found, 4] = t
-                pc[found, 5] = t
     return pb[:n_p].copy(), pc[:n_p].copy()
 
 
