@@ -139,3 +139,44 @@ def test_sparse_point_grid_finds_exactly_the_points_within_reach(cell):
         assert len(seen) == len(set(seen))
         near = set(np.flatnonzero(np.linalg.norm(pts - q, axis=1) <= cell).tolist())
         assert near <= set(seen)
+
+
+@pytest.mark.parametrize("cell_fraction", [1.0, 0.5, 0.2])
+@pytest.mark.parametrize("k", [1, 12, 5000])
+def test_nearest_within_matches_a_kd_tree(cell_fraction, k):
+    """The shell search of ``nearest_within`` on grids as fine as a fifth of the radius gives
+    the KD-tree's nearest k within the radius, in the same order (crowded and sparse points,
+    a radius reaching past the whole set, and a query outside the points' box)."""
+    from scipy.spatial import cKDTree
+
+    from strandcap.geometry.point_grid import PointGrid, nearest_within
+
+    rng = np.random.default_rng(11)
+    crowd = rng.normal(0, 0.15, (2000, 3))
+    sparse = rng.uniform(-4, 4, (300, 3))
+    pts = np.vstack([crowd, sparse])
+    tree = cKDTree(pts)
+    for radius in (0.3, 1.0, 50.0):
+        grid = PointGrid(pts, radius * cell_fraction)
+        near_k, near_d = np.empty(k, np.int64), np.empty(k, np.float64)
+        for q in np.vstack([pts[::97], [[3.9, -3.9, 4.5], [9.0, 9.0, 9.0]]]):
+            n = nearest_within(
+                *q,
+                pts,
+                grid.order,
+                grid.keys,
+                grid.cell_start,
+                grid.col_start,
+                grid.origin,
+                grid.cell,
+                grid.dims,
+                radius * radius,
+                near_k,
+                near_d,
+            )
+            d, i = tree.query(q, k=min(k, len(pts)), distance_upper_bound=radius)
+            d, i = np.atleast_1d(d), np.atleast_1d(i)
+            ok = np.isfinite(d)
+            assert n == ok.sum()
+            np.testing.assert_array_equal(near_k[:n], i[ok])
+            np.testing.assert_allclose(np.sqrt(near_d[:n]), d[ok], rtol=1e-12)

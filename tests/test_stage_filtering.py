@@ -16,7 +16,7 @@ from strandcap.stages.tracing import (
     mean_shift,
     split_needles,
 )
-from strandcap.stages.tracing.filtering import mean_shift_reference
+from strandcap.stages.tracing.filtering import angular_kernel_table, mean_shift_reference
 
 
 def needles(means, axes, sigma_major=0.2, sigma_minor=0.02, opacity=0.9):
@@ -110,8 +110,24 @@ def test_mean_shift_matches_reference(weighting):
     op = OrientedPoints(pts, d, rng.uniform(0.05, 1.0, n), np.arange(n))
     cfg = MeanShiftConfig(iterations=2, opacity_weighting=weighting)
     fast, ref = mean_shift(op, cfg), mean_shift_reference(op, cfg)
-    np.testing.assert_allclose(fast.points, ref.points, atol=1e-9)
-    np.testing.assert_allclose(fast.dirs, ref.dirs, atol=1e-9)
+    # the fast path reads the angular term from a table within 3e-8 of the exact kernel
+    np.testing.assert_allclose(fast.points, ref.points, atol=1e-7)
+    np.testing.assert_allclose(fast.dirs, ref.dirs, atol=1e-7)
+
+
+@pytest.mark.parametrize("sigma_deg", [5.0, 30.0, 60.0])
+def test_angular_table_interpolates_the_kernel_within_3e8(sigma_deg):
+    sigma = np.radians(sigma_deg)
+    table = angular_kernel_table(sigma)
+    n = len(table) - 1
+    # uniform cosines plus ones crowding c = 1, where theta = arccos(c) has an infinite slope
+    c = np.concatenate([np.linspace(0.0, 1.0, 200_001), 1.0 - np.geomspace(1e-14, 1e-3, 2000)])
+    u = c * n
+    j = np.minimum(u.astype(np.int64), n - 1)
+    approx = table[j] + (u - j) * (table[j + 1] - table[j])
+    exact = np.exp(-np.arccos(c) ** 2 / (2 * sigma**2))
+    assert np.abs(approx - exact).max() < 3e-8
+    assert table[-1] == 1.0 and table[0] == pytest.approx(np.exp(-((np.pi / 2) ** 2) / (2 * sigma**2)))
 
 
 def test_trace_gaussians_reports_the_same_six_steps_with_or_without_step_zero():

@@ -141,3 +141,57 @@ def _counting_sort(bucket, n_buckets):
 def bucket_points(pts, lo, cell, dims):
     """Counting sort of ``pts (N, 3)`` into a dense grid: ``(order (N,), cell_start (n_cells + 1,))``."""
     return _counting_sort(cell_keys(pts, lo, cell, dims), dims[0] * dims[1] * dims[2])
+
+
+@numba.njit(cache=True, inline="always")
+def _keep_nearest(q0, q1, x, y, z, pts, order, r2, near_k, near_d, n_near):
+    """Insert the points ``order[q0:q1]`` within ``r2`` of (x, y, z) into the sorted buffer
+    ``near_k / near_d`` of the nearest ``len(near_k)`` so far; returns its new fill."""
+    n_max = near_k.shape[0]
+    for q in range(q0, q1):
+        k = order[q]
+        ex, ey, ez = pts[k, 0] - x, pts[k, 1] - y, pts[k, 2] - z
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > r2 or (n_near == n_max and d2 >= near_d[n_near - 1]):
+            continue
+        u = min(n_near, n_max - 1)
+        while u > 0 and near_d[u - 1] > d2:
+            near_d[u], near_k[u] = near_d[u - 1], near_k[u - 1]
+            u -= 1
+        near_d[u], near_k[u] = d2, k
+        n_near = min(n_near + 1, n_max)
+    return n_near
+
+
+@numba.njit(cache=True)
+def nearest_within(x, y, z, pts, order, keys, cell_start, col_start, origin, cell, dims, r2, near_k, near_d):
+    """The nearest ``len(near_k)`` points of ``pts (N, 3)`` within sqrt(``r2``) of (x, y, z),
+    written to ``near_k`` (indices) and ``near_d`` (squared distances) in increasing distance;
+    returns how many were found. The grid may be finer than the radius: shells of cells are
+    searched outward from the point's own cell, stopping once every unvisited point is farther
+    than the last one kept (a shell L cells out lies at least L cells away) or than the radius,
+    so a crowded neighbourhood is searched only as far as its nearest few."""
+    ci, cj, ck = cell_of(x, y, z, origin, cell)
+    n_near = 0
+    shell = 0
+    while True:
+        for i in range(max(ci - shell, 0), min(ci + shell + 1, dims[0])):
+            edge = i == ci - shell or i == ci + shell
+            for j in range(max(cj - shell, 0), min(cj + shell + 1, dims[1])):
+                k0, k1 = max(ck - shell, 0), min(ck + shell, dims[2] - 1)
+                if edge or j == cj - shell or j == cj + shell:  # a face of the shell: whole run
+                    q0, q1 = cell_span(keys, cell_start, col_start, dims, i, j, k0, k1)
+                    n_near = _keep_nearest(q0, q1, x, y, z, pts, order, r2, near_k, near_d, n_near)
+                else:  # inside the shell's footprint: its two end cells only
+                    if ck - shell >= 0:
+                        q0, q1 = cell_span(keys, cell_start, col_start, dims, i, j, ck - shell, ck - shell)
+                        n_near = _keep_nearest(q0, q1, x, y, z, pts, order, r2, near_k, near_d, n_near)
+                    if ck + shell <= dims[2] - 1:
+                        q0, q1 = cell_span(keys, cell_start, col_start, dims, i, j, ck + shell, ck + shell)
+                        n_near = _keep_nearest(q0, q1, x, y, z, pts, order, r2, near_k, near_d, n_near)
+        covered = shell * cell  # every point within this distance has been visited
+        if covered * covered >= r2 or (n_near == near_k.shape[0] and near_d[n_near - 1] <= covered * covered):
+            return n_near
+        if shell > max(dims[0], dims[1], dims[2]):  # the whole grid searched
+            return n_near
+        shell += 1

@@ -135,6 +135,22 @@ def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = N
     return OrientedPoints(pts, axes[parent], g.opacities[parent].astype(np.float64), parent)
 
 
+#: Samples of the angular kernel over |cos theta| in [0, 1] at sigma_d = 30 deg (more at smaller
+#: sigma_d, as 1 / sigma_d^2). Linear interpolation between them is within 3e-8 of
+#: exp(-arccos(c)^2 / 2 sigma_d^2) (theta^2 is smooth in c, also at c = 1), and replaces an
+#: arccos per neighbour by a table read.
+ANGULAR_TABLE_STEPS = 8192
+
+
+def angular_kernel_table(sigma_d_rad: float) -> np.ndarray:
+    """exp(-theta^2 / 2 sigma_d^2) at cos theta = 0, 1/n, ..., 1: ``(n + 1,)``, with
+    n = ``ANGULAR_TABLE_STEPS`` * max(1, (30 deg / sigma_d)^2), at most 2^22."""
+    scale = max(1.0, (np.radians(30.0) / max(float(sigma_d_rad), 1e-6)) ** 2)
+    steps = int(min(np.ceil(ANGULAR_TABLE_STEPS * scale), 2**22))
+    theta = np.arccos(np.linspace(0.0, 1.0, steps + 1))
+    return np.exp(-(theta**2) / (2.0 * float(sigma_d_rad) ** 2))
+
+
 @numba.njit(parallel=True, cache=True)
 def _mean_shift_step(
     pts,
@@ -148,16 +164,17 @@ def _mean_shift_step(
     dims,
     radius,
     sigma_p,
-    sigma_d,
+    angular_table,
     out_p,
     out_d,
 ):
     """One Jacobi iteration over points given in grid order (``PointGrid.order``), so that a
     cell's neighbours are contiguous in memory; the outputs are in that order too.
-    ``alpha_w`` is the opacity weight alpha^lambda per point."""
+    ``alpha_w`` is the opacity weight alpha^lambda per point; ``angular_table`` is
+    :func:`angular_kernel_table` (the angular term by |cos theta|, interpolated linearly)."""
     n = pts.shape[0]
     inv2p = 1.0 / (2.0 * sigma_p * sigma_p)
-    inv2d = 1.0 / (2.0 * sigma_d * sigma_d)
+    steps = angular_table.shape[0] - 1
     r2 = radius * radius
     for i in numba.prange(n):
         px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
@@ -187,8 +204,10 @@ def _mean_shift_step(
                     s = -(mx * dx + my * dy + mz * dz) / vd
                     xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
                     ex, ey, ez = xx - px, xy - py, xz - pz
-                    theta = np.arccos(min(vd, 1.0))
-                    w = alpha_w[k] * np.exp(-(ex * ex + ey * ey + ez * ez) * inv2p - theta * theta * inv2d)
+                    u = min(vd, 1.0) * steps
+                    j = min(int(u), steps - 1)
+                    ang = angular_table[j] + (u - j) * (angular_table[j + 1] - angular_table[j])
+                    w = alpha_w[k] * ang * np.exp(-(ex * ex + ey * ey + ez * ez) * inv2p)
                     sw += w
                     spx += w * xx
                     spy += w * xy
@@ -208,6 +227,7 @@ def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
     dirs = np.ascontiguousarray(op.dirs, np.float64)
     lam = cfg.opacity_exponent if cfg.opacity_weighting else 0.0
     alpha_w = np.ascontiguousarray(op.opacity, np.float64) ** lam
+    table = angular_kernel_table(np.radians(cfg.sigma_d_deg))
     for _ in range(cfg.iterations):
         grid = PointGrid(pts, cfg.radius_mm)
         order = grid.order
@@ -225,7 +245,7 @@ def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
             grid.dims,
             cfg.radius_mm,
             cfg.sigma_p_mm,
-            np.radians(cfg.sigma_d_deg),
+            table,
             out_p,
             out_d,
         )

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
-from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
+from strandcap.geometry.point_grid import PointGrid, nearest_within
 
 
 @dataclass
@@ -278,7 +278,8 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
     sid = np.repeat(np.arange(s.n_strands), s.counts)
     length = s.arc_lengths().astype(np.float64)
     reach = _overlap_reach(s, cfg)
-    grid = PointGrid(pts, reach)
+    # half-reach cells: a crowded point's nearest few lie within a shell or two of its cell
+    grid = PointGrid(pts, 0.5 * reach)
     cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
     cells = (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims)
     args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t)
@@ -354,24 +355,9 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
     nb_t = np.empty(64, np.int64)
     for r in range(o0, o1):
         px, py, pz = pts[r, 0], pts[r, 1], pts[r, 2]
-        ci, cj, ck = cell_of(px, py, pz, origin, cell)
-        c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
-        n_near = 0  # the nearest ``n_nearest`` points within reach, sorted by distance
-        for i in range(max(ci - 1, 0), min(ci + 2, dims[0])):
-            for j in range(max(cj - 1, 0), min(cj + 2, dims[1])):
-                q0, q1 = cell_span(keys, start, col_start, dims, i, j, c0, c1)
-                for q in range(q0, q1):
-                    k = order[q]
-                    ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 > r2 or (n_near == n_nearest and d2 >= near_d[n_near - 1]):
-                        continue
-                    u = min(n_near, n_nearest - 1)  # insertion into the sorted buffer
-                    while u > 0 and near_d[u - 1] > d2:
-                        near_d[u], near_k[u] = near_d[u - 1], near_k[u - 1]
-                        u -= 1
-                    near_d[u], near_k[u] = d2, k
-                    n_near = min(n_near + 1, n_nearest)
+        n_near = nearest_within(
+            px, py, pz, pts, order, keys, start, col_start, origin, cell, dims, r2, near_k, near_d
+        )
         m = 0
         for u_near in range(n_near):
             k, d2 = near_k[u_near], near_d[u_near]
