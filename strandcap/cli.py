@@ -399,7 +399,7 @@ def _stage_progress(iterations: int):
             if stage not in bars:
                 from strandcap.stages.tracing import TRACE_STEPS
 
-                total = len(TRACE_STEPS) + 1  # and grounding
+                total = len(TRACE_STEPS) + 2  # and grounding, smoothing
                 bars[stage] = progress(total=total, desc="stages II+III strands", unit="step", delay=0.0)
             bars[stage].update(1)
             bars[stage].set_postfix_str(f"{name}: {what}")
@@ -654,7 +654,12 @@ def trace_cmd(
         from strandcap.logging_utils import progress
         from strandcap.stages.grounding import GROUNDING_REGIONS, GroundingConfig
         from strandcap.stages.grounding import ground as ground_strands
-        from strandcap.stages.tracing import TRACE_STEPS, TracingConfig, trace_gaussians
+        from strandcap.stages.tracing import (
+            TRACE_STEPS,
+            TracingConfig,
+            smooth_after_grounding,
+            trace_gaussians,
+        )
 
         if region != "auto" and region not in GROUNDING_REGIONS:
             raise StrandcapError(
@@ -686,7 +691,7 @@ def trace_cmd(
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
         tcfg = TracingConfig(region=region if region != "auto" else "beard")
         gcfg = GroundingConfig(region=region)
-        steps = list(TRACE_STEPS) + (["ground"] if ground else [])
+        steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
         t0 = time.perf_counter()
         with progress(total=len(steps), desc="stage II+III", unit="step", delay=0.0) as bar:
@@ -704,6 +709,7 @@ def trace_cmd(
                 t = time.perf_counter()
                 s = ground_strands(s, head, g_vec, gcfg, query)
                 on_step("ground", time.perf_counter() - t, f"{int(s.grounded.sum())} of {s.n_strands} rooted")
+            s = smooth_after_grounding(s, tcfg, on_step)
         if s.n_strands == 0:
             raise StrandcapError(
                 f"{gaussians}: no strands could be traced (are the Gaussians hair needles in mm?)"

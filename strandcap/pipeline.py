@@ -231,7 +231,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
 
         # stages II + III
         t = time.perf_counter()
-        from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px
+        from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px, smooth_after_grounding
 
         footprint = footprint_mm_per_px(g, cap.cameras)
         reoriented = cfg.tracing.reorient.applies(footprint)  # the run always has the maps
@@ -271,6 +271,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             t3 = time.perf_counter()
             s = ground(s, cap.mesh, cap.gravity, cfg.grounding, q)
             on_step("ground", time.perf_counter() - t3, f"{int(s.grounded.sum())} of {s.n_strands} grounded")
+            s = smooth_after_grounding(s, cfg.tracing, on_step)
             if s.n_strands == 0:
                 raise StrandcapError(
                     f"{capture_path}: no strands could be traced from the {cfg.region} Gaussians"

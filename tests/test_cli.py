@@ -120,7 +120,16 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert set(s.region_names) == {"eyebrow"}
     rec = json.loads((d / "strands.usdc.json").read_text())
     # without orientation maps step II.0 is reported as skipped, so every run has the same steps
-    assert set(rec["timings_s"]) == {"filter", "reorient", "split", "mean-shift", "trace", "stitch", "ground"}
+    assert set(rec["timings_s"]) == {
+        "filter",
+        "reorient",
+        "split",
+        "mean-shift",
+        "trace",
+        "stitch",
+        "smooth",
+        "ground",
+    }
     assert rec["trace_preset"]["radius_mm"] == 0.2  # the eyebrow preset
     r = run("eval", out, d / "gt.npz", "--region", "eyebrow")
     assert r.returncode == 0, r.stderr

@@ -82,6 +82,11 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
     assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
     assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)
+    # the strands are smoothed over a few pixels there, and not at all at fine footprints
+    from strandcap.stages.tracing.pipeline import SMOOTH_PX
+
+    assert cfg.smooth.sigma_mm == 0
+    assert coarse.smooth.sigma_mm == pytest.approx(SMOOTH_PX * 0.3)
 
 
 def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():

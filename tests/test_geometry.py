@@ -180,3 +180,33 @@ def test_nearest_within_matches_a_kd_tree(cell_fraction, k):
             assert n == ok.sum()
             np.testing.assert_array_equal(near_k[:n], i[ok])
             np.testing.assert_allclose(np.sqrt(near_d[:n]), d[ok], rtol=1e-12)
+
+
+def test_smoothing_matches_the_reference_keeps_ends_and_lines_and_damps_a_zigzag():
+    from strandcap.core.polyline import smooth_reference
+    from strandcap.geometry.curves import smooth_polylines
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 1, 40)[:, None]
+    line = np.hstack([10 * t, 2 * t, -t])  # straight: point reflection keeps it exactly
+    zig = np.hstack([10 * t, 0.2 * (-1.0) ** np.arange(40)[:, None], 0 * t])  # 0.26 mm steps
+    short = np.array([[0, 0, 0], [0.2, 0.1, 0.0], [0.3, 0.3, 0.1]])  # shorter than the kernel
+    single = np.array([[5.0, 5.0, 5.0]])
+    curve = np.c_[np.cos(np.linspace(0, 2, 60)), np.sin(np.linspace(0, 2, 60)), 0 * np.ones(60)] * 8
+    curve += rng.normal(0, 0.05, curve.shape)
+    parts = [line, zig, short, single, curve]
+    pts = np.vstack(parts)
+    offsets = np.r_[0, np.cumsum([len(p) for p in parts])]
+    fast, f_off = smooth_polylines(pts, offsets, 1.0, 0.1)
+    ref, r_off = smooth_reference(pts, offsets, 1.0, 0.1)
+    np.testing.assert_array_equal(f_off, r_off)
+    np.testing.assert_allclose(fast, ref, atol=1e-9)
+    for k, p in enumerate(parts):
+        out = fast[f_off[k] : f_off[k + 1]]
+        np.testing.assert_allclose(out[[0, -1]], p[[0, -1]], atol=1e-9)  # the ends stay
+    a, b = f_off[0], f_off[1]  # the straight strand stays on its line
+    d = line[-1] - line[0]
+    off_line = np.cross(fast[a:b] - line[0], d / np.linalg.norm(d))
+    assert np.abs(off_line).max() < 1e-9
+    a, b = f_off[1], f_off[2]  # the zigzag's +-0.2 mm is damped away from the ends
+    assert np.abs(fast[a + 30 : b - 30, 1]).max() < 0.02

@@ -125,7 +125,7 @@ def test_angular_table_interpolates_the_kernel_within_3e8(sigma_deg):
     u = c * n
     j = np.minimum(u.astype(np.int64), n - 1)
     approx = table[j] + (u - j) * (table[j + 1] - table[j])
-    exact = np.exp(-np.arccos(c) ** 2 / (2 * sigma**2))
+    exact = np.exp(-(np.arccos(c) ** 2) / (2 * sigma**2))
     assert np.abs(approx - exact).max() < 3e-8
     assert table[-1] == 1.0 and table[0] == pytest.approx(np.exp(-((np.pi / 2) ** 2) / (2 * sigma**2)))
 
@@ -140,6 +140,13 @@ def test_trace_gaussians_reports_the_same_six_steps_with_or_without_step_zero():
         cfg.reorient.enabled = enabled
         seen = []
         s = trace_gaussians(g, cfg=cfg, on_step=lambda name, sec, what, seen=seen: seen.append((name, what)))
-        assert [n for n, _ in seen] == ["filter", "reorient", "split", "mean-shift", "trace", "stitch"]
+        assert [n for n, _ in seen] == [
+            "filter",
+            "reorient",
+            "split",
+            "mean-shift",
+            "trace",
+            "stitch",
+        ]
         assert seen[1][1].startswith("skipped")
         assert s.n_strands >= 1

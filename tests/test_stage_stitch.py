@@ -102,3 +102,26 @@ def test_compiled_overlap_runs_match_the_numpy_reference():
         assert len(ref["short"]) > 20
         for key in ref:
             np.testing.assert_array_equal(fast[key], ref[key], err_msg=f"{key}, k={k}")
+
+
+def test_smoothing_step_straightens_a_jittered_strand_and_keeps_its_attributes():
+    from strandcap.stages.tracing import SmoothConfig, smooth_strands
+
+    rng = np.random.default_rng(0)
+    c = curve(35)  # points 0.3 mm apart, as traced
+    noisy = c + np.c_[0 * c[:, 0], rng.normal(0, 0.08, (len(c), 2))]
+    s = Strands.from_list([noisy], widths=np.linspace(0.1, 0.03, len(c)).astype(np.float32))
+    assert smooth_strands(s, SmoothConfig(), 0.3) is s  # off by default
+    out = smooth_strands(s, SmoothConfig(sigma_mm=0.5), 0.3)
+    assert out.n_strands == 1 and out.widths is not None and len(out.widths) == out.n_points
+    assert out.widths[0] == pytest.approx(0.1) and out.widths[-1] == pytest.approx(0.03)
+    np.testing.assert_allclose(out.points[[0, -1]], noisy[[0, -1]], atol=1e-5)  # ends stay
+    # the jitter is mostly gone: the smoothed strand lies nearer the clean curve
+    ref = Strands.from_list([c]).resample(spacing=0.02).points
+
+    def off_curve(p):
+        return np.median(np.linalg.norm(p[:, None] - ref[None], axis=2).min(1))
+
+    assert off_curve(out.points) < 0.6 * off_curve(noisy)
+    with pytest.raises(ValueError, match="sigma_mm"):
+        smooth_strands(s, SmoothConfig(sigma_mm=-1.0), 0.3)

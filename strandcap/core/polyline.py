@@ -163,3 +163,29 @@ def reverse_index(offsets: np.ndarray, flip: np.ndarray) -> np.ndarray:
     end = offsets[1:][sid] - 1
     idx[f] = (start + end - idx)[f]
     return idx
+
+
+def smooth_reference(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float):
+    """Plain numpy version of :func:`strandcap.geometry.curves.smooth_polylines` (for tests)."""
+    pts, offs = resample_spacing(np.asarray(points, np.float64), offsets, spacing)
+    r = int(np.ceil(3.0 * sigma / spacing))
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) * spacing / sigma) ** 2)
+    w /= w.sum()
+    out = pts.copy()
+    for a, b in zip(offs[:-1], offs[1:], strict=True):
+        n = b - a
+        if n < 2:
+            continue
+        p = pts[a:b]
+        ext = []
+        for j in range(-r, n + r):  # point reflection past the ends, repeated while outside
+            acc, sign = np.zeros(3), 1.0
+            while j < 0 or j >= n:
+                acc += sign * 2 * (p[0] if j < 0 else p[-1])
+                j = -j if j < 0 else 2 * (n - 1) - j
+                sign = -sign
+            ext.append(acc + sign * p[j])
+        ext = np.array(ext)
+        for c in range(3):
+            out[a:b, c] = np.convolve(ext[:, c], w, mode="valid")
+    return out, offs

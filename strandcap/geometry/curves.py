@@ -76,3 +76,65 @@ def resample_spacing(points: np.ndarray, offsets: np.ndarray, spacing: float):
     out = np.empty((int(new_offsets[-1]), 3))
     _resample_fill(pts, offsets, lengths, new_offsets, out)
     return out, new_offsets
+
+
+def gaussian_taps(sigma: float, spacing: float) -> np.ndarray:
+    """``(2R + 1,)`` normalised Gaussian weights at offsets -R..R samples, R = ceil(3 sigma / spacing)."""
+    r = int(np.ceil(3.0 * sigma / spacing))
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) * spacing / sigma) ** 2)
+    return w / w.sum()
+
+
+@numba.njit(cache=True, inline="always")
+def _reflected(points, a, b, idx, c):
+    """Coordinate ``c`` of sample ``idx`` of the strand ``points[a:b]`` (at least two points),
+    extended past its ends by point reflection (x -> 2 end - x, repeated for strands shorter
+    than the kernel), which keeps the ends in place and straight lines straight."""
+    acc, sign = 0.0, 1.0
+    while idx < a or idx >= b:
+        if idx < a:
+            acc += sign * 2.0 * points[a, c]
+            idx = 2 * a - idx
+        else:
+            acc += sign * 2.0 * points[b - 1, c]
+            idx = 2 * (b - 1) - idx
+        sign = -sign
+    return acc + sign * points[idx, c]
+
+
+@numba.njit(parallel=True, cache=True)
+def _smooth_fill(points, offsets, taps, out):
+    r = (taps.shape[0] - 1) // 2
+    for k in numba.prange(offsets.shape[0] - 1):
+        a, b = offsets[k], offsets[k + 1]
+        for i in range(a, b):
+            for c in range(3):
+                if b - a < 2:
+                    out[i, c] = points[i, c]
+                    continue
+                acc = 0.0
+                for t in range(-r, r + 1):
+                    acc += taps[t + r] * _reflected(points, a, b, i + t, c)
+                out[i, c] = acc
+
+
+def smooth_uniform(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float) -> np.ndarray:
+    """Gaussian smoothing of strands already sampled every ``spacing`` mm: ``(P, 3)`` float64,
+    each point the ``sigma``-mm Gaussian average of its strand, extended past its ends by point
+    reflection (the ends stay where they are, and no strand shortens)."""
+    if not sigma > 0 or not spacing > 0:
+        raise ValueError(f"sigma and spacing must be positive, got {sigma} and {spacing}")
+    pts = np.ascontiguousarray(points, np.float64)
+    out = np.empty_like(pts)
+    _smooth_fill(
+        pts, np.ascontiguousarray(offsets, np.int64), gaussian_taps(float(sigma), float(spacing)), out
+    )
+    return out
+
+
+def smooth_polylines(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float):
+    """Each strand resampled every ``spacing`` mm (:func:`resample_spacing`), then smoothed by
+    :func:`smooth_uniform`: ``(points (P', 3) float64, offsets)``.
+    :func:`strandcap.core.polyline.smooth_reference` is the plain version."""
+    pts, offs = resample_spacing(points, offsets, spacing)
+    return smooth_uniform(pts, offs, sigma, spacing), offs

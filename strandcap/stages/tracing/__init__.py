@@ -1,7 +1,8 @@
 """Stage II: from Gaussians to strands (paper section 3.2): filtering, needle splitting and
 opacity-weighted mean-shift (II.1), with directions re-triangulated from the orientation maps
 when they are given (II.0, strandcap's addition for coarse pixel footprints), crossing-aware
-Euler tracing (II.2) and TipLink stitching (II.3: EnclosedPrune, TipLink, OverlapMerge)."""
+Euler tracing (II.2), TipLink stitching (II.3: EnclosedPrune, TipLink, OverlapMerge) and, at
+coarse pixel footprints, smoothing along the strands (II.4, strandcap's addition)."""
 
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
@@ -19,6 +20,7 @@ from strandcap.stages.tracing.pipeline import (
     TracingConfig,
     adapt_to_footprint,
     footprint_mm_per_px,
+    smooth_after_grounding,
     trace_gaussians,
 )
 from strandcap.stages.tracing.reorient import (
@@ -28,6 +30,7 @@ from strandcap.stages.tracing.reorient import (
     reorient_gaussians,
     reorient_reference,
 )
+from strandcap.stages.tracing.smoothing import SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import (
     STITCH_PRESETS,
     StitchConfig,
@@ -60,6 +63,9 @@ __all__ = [
     "mean_shift",
     "split_needles",
     "stitch",
+    "SmoothConfig",
+    "smooth_strands",
+    "smooth_after_grounding",
     "trace",
     "trace_gaussians",
     "TracingConfig",

@@ -26,6 +26,7 @@ from strandcap.stages.tracing.filtering import (
     split_needles,
 )
 from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
+from strandcap.stages.tracing.smoothing import SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import STITCH_PRESETS, StitchConfig, stitch
 
 log = logging.getLogger(__name__)
@@ -51,6 +52,9 @@ class TracingConfig:
         trace: Euler tracing; None takes ``TRACE_PRESETS[region]``.
         stitch: EnclosedPrune / TipLink / OverlapMerge rounds; None takes
             ``STITCH_PRESETS[region]``.
+        smooth: Gaussian smoothing of the strands along their length, run after stage III's
+            grounding by :func:`smooth_after_grounding` (off unless set, or set by
+            :func:`adapt_to_footprint` at coarse pixel footprints).
     """
 
     region: str = "beard"
@@ -59,6 +63,7 @@ class TracingConfig:
     mean_shift: MeanShiftConfig | None = None
     trace: TraceConfig | None = None
     stitch: StitchConfig | None = None
+    smooth: SmoothConfig = field(default_factory=SmoothConfig)
 
     def _preset(self, value, presets: dict):
         if value is not None:
@@ -89,6 +94,11 @@ FINE_FOOTPRINT_MM = 0.15
 #: at 0.5 mm with 12,069 strands and 238 m of hair (GT 2,400 and 18.4 m), 0.1 mm 0.903 / 0.783
 #: with 7,606 strands and 117 m. The groom's density is part of what a capture delivers.
 COARSE_SIGMA_P_MM = 0.1
+#: Smoothing along the strands at coarse footprints, in pixels (sigma = this x footprint). On the
+#: eyebrow demo's grounded strands (0.295 mm pixels), F1 / SC at 0.5 mm / 30 deg: none
+#: 0.902 / 0.790, sigma 1.2 mm 0.948 / 0.828, 1.8 mm 0.959 / 0.836, 2.4 mm 0.965 / 0.840 (also
+#: +0.1-0.15 F1 at 0.2 mm / 20 deg). Six pixels: past it the gain is small and real bends go.
+SMOOTH_PX = 6.0
 #: Beyond this footprint the adaptation stops growing: such images do not resolve strands (a
 #: pixel spans five or more hairs), and wider searches only join neighbours and cost memory.
 COARSEST_ADAPTED_FOOTPRINT_MM = 0.35
@@ -120,6 +130,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     lateral weighting are off: they keep a path on one resolved hair, and such pixels resolve
     none (on the eyebrow demo, bridging 3 mm cost F1 0.018 at 0.5 mm and root accuracy 0.07;
     lateral weighting with sigma 0.05 or 0.2 mm cost F1 and SC at every threshold). The
+    grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
     Measured on the demo captures at 512 px (benchmarks/README.md, bench_footprint). Finer
@@ -158,6 +169,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             tangent_mm=max(st.tangent_mm, 3.4 * f),
             angle_deg=max(st.angle_deg, 40.0),
         ),
+        smooth=dataclasses.replace(cfg.smooth, sigma_mm=max(cfg.smooth.sigma_mm, SMOOTH_PX * f)),
     )
 
 
@@ -176,9 +188,8 @@ def trace_gaussians(
         mesh: head mesh for the inside-mesh filter (skipped if None and no ``query``).
         cfg: stage II configuration.
         query: a prebuilt ``MeshQuery`` of ``mesh``.
-        on_step: called after each step with its name, seconds and a short summary (six
-            steps: filter, reorient, split, mean-shift, trace, stitch; a skipped reorient is
-            reported as skipped).
+        on_step: called after each step with its name, seconds and a short summary (the six
+            :data:`TRACE_STEPS`; a skipped reorient is reported as skipped).
         evidence: orientation maps and cameras for step II.0 (skipped when None, when
             ``cfg.reorient.enabled`` is False, or at footprints of at most
             ``cfg.reorient.min_footprint_mm``).
@@ -222,3 +233,22 @@ def trace_gaussians(
     s = stitch(s, cfg.stitch_config())
     done("stitch", f"{s.n_strands} strands")
     return s
+
+
+def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback | None = None) -> Strands:
+    """``cfg.smooth`` applied to stage III's grounded strands, reported as step "smooth".
+
+    It runs after grounding so that the segment grounding adds to reach the skin is smoothed
+    with the rest of the strand; the ends stay in place, so the roots stay on the skin with
+    their root_face / root_bary / root_uv. (On the eyebrow demo, smoothing before grounding gave
+    F1 / SC 0.935 / 0.829 at 0.5 mm, after it 0.958 / 0.836.)"""
+    t = time.perf_counter()
+    out = smooth_strands(s, cfg.smooth, cfg.trace_config().step_mm)
+    if cfg.smooth.sigma_mm > 0:
+        summary = f"sigma {cfg.smooth.sigma_mm:.2f} mm along {out.n_strands} strands"
+    else:
+        summary = "skipped: off (tracing.smooth.sigma_mm=0)"
+    log.info("%-10s %6.2f s  %s", "smooth", time.perf_counter() - t, summary)
+    if on_step is not None:
+        on_step("smooth", time.perf_counter() - t, summary)
+    return out

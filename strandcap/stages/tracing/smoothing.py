@@ -1,0 +1,53 @@
+"""Stage II.4: smoothing traced strands along their length (strandcap's addition).
+
+At pixel footprints coarser than a hair's spacing, stage I places each Gaussian only to within
+about a pixel, and a traced path follows that scatter: on the eyebrow demo (0.295 mm pixels)
+the stitched strands zig-zag by a few tenths of a millimetre every millimetre or so, which
+breaks the angle test of the evaluation and makes strands longer than the hair they trace. A
+Gaussian along arc length, a few pixels wide, removes that scatter and keeps the shape a
+pixel grid resolves. Off (sigma 0) at footprints that resolve single hairs, where the paper's
+tracing needs none; stage IV's photometric refinement would take over from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from strandcap.core import Strands
+from strandcap.geometry.curves import smooth_uniform
+
+
+@dataclass
+class SmoothConfig:
+    """Gaussian smoothing of stitched strands along arc length.
+
+    Attributes:
+        sigma_mm: the Gaussian's standard deviation along the strand, mm; 0 turns the step off
+            (the default: the paper has no such step). ``adapt_to_footprint`` sets it from the
+            pixel footprint at coarse ones.
+        spacing_mm: the strands are resampled at this spacing before smoothing (and keep it);
+            None takes the tracing step.
+    """
+
+    sigma_mm: float = 0.0
+    spacing_mm: float | None = None
+
+
+def smooth_strands(s: Strands, cfg: SmoothConfig, step_mm: float) -> Strands:
+    """``s`` smoothed by ``cfg`` (unchanged when ``cfg.sigma_mm`` is 0): every strand resampled
+    every ``cfg.spacing_mm`` (default ``step_mm``) and convolved with the Gaussian, its ends
+    kept in place (point reflection past them). Per-strand attributes are carried over;
+    per-point widths and colours are resampled along."""
+    if cfg.sigma_mm < 0:
+        raise ValueError(f"smooth.sigma_mm must be at least 0, got {cfg.sigma_mm}")
+    if cfg.sigma_mm == 0 or s.n_strands == 0:
+        return s
+    spacing = float(cfg.spacing_mm or step_mm)
+    if not spacing > 0:
+        raise ValueError(f"smooth.spacing_mm must be positive, got {spacing}")
+    base = s.resample(spacing=spacing)  # widths and colours interpolated along
+    return base.replace(
+        points=smooth_uniform(base.points, base.offsets, cfg.sigma_mm, spacing).astype(np.float32)
+    )
