@@ -35,6 +35,7 @@ from strandcap.stages.tracing import (  # noqa: E402
     MEAN_SHIFT_PRESETS,
     TRACE_PRESETS,
     TracingConfig,
+    smooth_after_grounding,
     trace_gaussians,
 )
 from strandcap.synth.gaussians import gaussians_from_strands  # noqa: E402
@@ -66,6 +67,7 @@ def pipeline(g, skin, q, hair, tracing=None, grounding=None):
     t = time.perf_counter()
     s = ground(s, skin, GRAVITY, grounding or GroundingConfig(region=hair), q)
     steps["ground"] = time.perf_counter() - t
+    s = smooth_after_grounding(s, tcfg, lambda n, sec, _: steps.__setitem__(n, sec))
     return s, steps
 
 
@@ -345,6 +347,11 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
+    unknown = [w for w in what if w not in ("quality", "ablations", "scale")]
+    if unknown:
+        raise SystemExit(
+            f"bench_tracing.py: unknown part {unknown[0]!r}; give quality, ablations and/or scale"
+        )
     skin = load_head()
     q = MeshQuery(skin)
     rows = []

@@ -278,8 +278,10 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
     sid = np.repeat(np.arange(s.n_strands), s.counts)
     length = s.arc_lengths().astype(np.float64)
     reach = _overlap_reach(s, cfg)
-    # half-reach cells: a crowded point's nearest few lie within a shell or two of its cell
-    grid = PointGrid(pts, 0.5 * reach)
+    grid = PointGrid(pts, reach)
+    if _crowded(grid, cfg.overlap_neighbours):
+        # the nearest few of a crowded point lie within a shell or two of half-reach cells
+        grid = PointGrid(pts, 0.5 * reach)
     cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
     cells = (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims)
     args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t)
@@ -303,6 +305,16 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
         "t_last": rec[:, 6],
         "monotonic": rec[:, 7] >= 0.9 * np.maximum(count - 1, 1),
     }
+
+
+def _crowded(grid: PointGrid, n_nearest: int) -> bool:
+    """Whether a point's own reach-sized cell holds, on average, over twice ``n_nearest``
+    points: then the ball of half the reach around it (half a cell's volume) holds the nearest
+    ``n_nearest``, and a grid of half-reach cells finds them after one shell. Sparser sets keep
+    reach-sized cells, whose 3^3 block is fewer lookups (the dense eyebrow demo: 267 points
+    within reach, 3.7 s a call with reach cells, 0.9 s with half-reach ones)."""
+    counts = np.diff(grid.cell_start).astype(np.float64)
+    return float((counts**2).sum()) > 2.0 * n_nearest * max(float(counts.sum()), 1.0)
 
 
 @numba.njit(cache=True, nogil=True)
