@@ -85,8 +85,13 @@ def test_cone_candidates_match_all_pairs_then_tests():
         assert len(ref) > 50
 
 
-def test_compiled_overlap_runs_match_the_numpy_reference():
+@pytest.mark.parametrize("crowded", [False, True])
+def test_compiled_overlap_runs_match_the_numpy_reference(crowded, monkeypatch):
+    from strandcap.stages.tracing import stitching
     from strandcap.stages.tracing.stitching import _overlap_runs, _overlap_runs_reference
+
+    # both grids: reach-sized cells (sparse sets) and half-reach cells searched in shells
+    monkeypatch.setattr(stitching, "_crowded", lambda grid, n: crowded)
 
     rng = np.random.default_rng(3)
     polys = []
