@@ -82,10 +82,10 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
     assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
     assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)
-    # the strands are smoothed over a few pixels there, and not at all at fine footprints
+    # the strands are smoothed over a few pixels there, over about one step at fine footprints
     from strandcap.stages.tracing.pipeline import SMOOTH_PX
 
-    assert cfg.smooth.sigma_mm == 0
+    assert cfg.smooth_config().sigma_mm == pytest.approx(0.3)  # about one Euler step
     assert coarse.smooth.sigma_mm == pytest.approx(SMOOTH_PX * 0.3)
 
 
@@ -99,6 +99,9 @@ def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():
         "eyebrow", None, True, "auto", 0, sets=["tracing.trace.radius_mm=0.4", "adapt_tracing=true"]
     )
     assert cfg.adapt_tracing
+    # the smoothing group resolves to its preset before a field of it is set
+    cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=["tracing.smooth.sigma_mm=0"])
+    assert cfg.tracing.smooth.sigma_mm == 0 and cfg.tracing.smooth.spacing_mm is None
 
 
 def test_adaptation_stops_growing_past_the_coarsest_footprint():

@@ -30,7 +30,7 @@ from strandcap.stages.tracing.reorient import (
     reorient_gaussians,
     reorient_reference,
 )
-from strandcap.stages.tracing.smoothing import SmoothConfig, smooth_strands
+from strandcap.stages.tracing.smoothing import SMOOTH_PRESETS, SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import (
     STITCH_PRESETS,
     StitchConfig,
@@ -44,6 +44,7 @@ __all__ = [
     "TRACE_PRESETS",
     "MEAN_SHIFT_PRESETS",
     "STITCH_PRESETS",
+    "SMOOTH_PRESETS",
     "adapt_to_footprint",
     "footprint_mm_per_px",
     "FilterConfig",

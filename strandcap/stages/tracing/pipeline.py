@@ -26,7 +26,7 @@ from strandcap.stages.tracing.filtering import (
     split_needles,
 )
 from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
-from strandcap.stages.tracing.smoothing import SmoothConfig, smooth_strands
+from strandcap.stages.tracing.smoothing import SMOOTH_PRESETS, SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import STITCH_PRESETS, StitchConfig, stitch
 
 log = logging.getLogger(__name__)
@@ -53,8 +53,8 @@ class TracingConfig:
         stitch: EnclosedPrune / TipLink / OverlapMerge rounds; None takes
             ``STITCH_PRESETS[region]``.
         smooth: Gaussian smoothing of the strands along their length, run after stage III's
-            grounding by :func:`smooth_after_grounding` (off unless set, or set by
-            :func:`adapt_to_footprint` at coarse pixel footprints).
+            grounding by :func:`smooth_after_grounding`; None takes ``SMOOTH_PRESETS[region]``
+            (widened by :func:`adapt_to_footprint` at coarse pixel footprints).
     """
 
     region: str = "beard"
@@ -63,7 +63,7 @@ class TracingConfig:
     mean_shift: MeanShiftConfig | None = None
     trace: TraceConfig | None = None
     stitch: StitchConfig | None = None
-    smooth: SmoothConfig = field(default_factory=SmoothConfig)
+    smooth: SmoothConfig | None = None
 
     def _preset(self, value, presets: dict):
         if value is not None:
@@ -83,6 +83,10 @@ class TracingConfig:
     def stitch_config(self) -> StitchConfig:
         """The stitching parameters in force: ``stitch``, else the region's preset."""
         return self._preset(self.stitch, STITCH_PRESETS)
+
+    def smooth_config(self) -> SmoothConfig:
+        """The smoothing parameters in force: ``smooth``, else the region's preset."""
+        return self._preset(self.smooth, SMOOTH_PRESETS)
 
 
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
@@ -152,6 +156,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     ms = cfg.mean_shift_config()
     sigma = max(ms.sigma_p_mm, COARSE_SIGMA_P_MM) if reoriented else max(ms.sigma_p_mm, 0.7 * f)
     st = cfg.stitch_config()
+    sm = cfg.smooth_config()
     return dataclasses.replace(
         cfg,
         filter=dataclasses.replace(cfg.filter, max_erank=max(cfg.filter.max_erank, 2.2)),
@@ -169,7 +174,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             tangent_mm=max(st.tangent_mm, 3.4 * f),
             angle_deg=max(st.angle_deg, 40.0),
         ),
-        smooth=dataclasses.replace(cfg.smooth, sigma_mm=max(cfg.smooth.sigma_mm, SMOOTH_PX * f)),
+        smooth=dataclasses.replace(sm, sigma_mm=max(sm.sigma_mm, SMOOTH_PX * f)),
     )
 
 
@@ -236,16 +241,17 @@ def trace_gaussians(
 
 
 def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback | None = None) -> Strands:
-    """``cfg.smooth`` applied to stage III's grounded strands, reported as step "smooth".
+    """``cfg.smooth_config()`` applied to stage III's grounded strands, reported as step "smooth".
 
     It runs after grounding so that the segment grounding adds to reach the skin is smoothed
     with the rest of the strand; the ends stay in place, so the roots stay on the skin with
     their root_face / root_bary / root_uv. (On the eyebrow demo, smoothing before grounding gave
     F1 / SC 0.935 / 0.829 at 0.5 mm, after it 0.958 / 0.836.)"""
     t = time.perf_counter()
-    out = smooth_strands(s, cfg.smooth, cfg.trace_config().step_mm)
-    if cfg.smooth.sigma_mm > 0:
-        summary = f"sigma {cfg.smooth.sigma_mm:.2f} mm along {out.n_strands} strands"
+    sm = cfg.smooth_config()
+    out = smooth_strands(s, sm, cfg.trace_config().step_mm)
+    if sm.sigma_mm > 0:
+        summary = f"sigma {sm.sigma_mm:.2f} mm along {out.n_strands} strands"
     else:
         summary = "skipped: off (tracing.smooth.sigma_mm=0)"
     log.info("%-10s %6.2f s  %s", "smooth", time.perf_counter() - t, summary)

@@ -1,12 +1,13 @@
-"""Stage II.4: smoothing traced strands along their length (strandcap's addition).
+"""Stage II.4: smoothing strands along their length (strandcap's addition).
 
 At pixel footprints coarser than a hair's spacing, stage I places each Gaussian only to within
 about a pixel, and a traced path follows that scatter: on the eyebrow demo (0.295 mm pixels)
 the stitched strands zig-zag by a few tenths of a millimetre every millimetre or so, which
 breaks the angle test of the evaluation and makes strands longer than the hair they trace. A
 Gaussian along arc length, a few pixels wide, removes that scatter and keeps the shape a
-pixel grid resolves. Off (sigma 0) at footprints that resolve single hairs, where the paper's
-tracing needs none; stage IV's photometric refinement would take over from it.
+pixel grid resolves. At footprints that resolve single hairs the presets smooth over about one
+Euler step, which takes out the steps' own kinks (measured on the synthetic grooms, below);
+stage IV's photometric refinement would take over from both.
 """
 
 from __future__ import annotations
@@ -25,14 +26,28 @@ class SmoothConfig:
 
     Attributes:
         sigma_mm: the Gaussian's standard deviation along the strand, mm; 0 turns the step off
-            (the default: the paper has no such step). ``adapt_to_footprint`` sets it from the
-            pixel footprint at coarse ones.
+            (the paper has no such step). The region presets (:data:`SMOOTH_PRESETS`) use about
+            one Euler step; ``adapt_to_footprint`` widens it at coarse pixel footprints.
         spacing_mm: the strands are resampled at this spacing before smoothing (and keep it);
             None takes the tracing step.
     """
 
     sigma_mm: float = 0.0
     spacing_mm: float | None = None
+
+
+#: Region presets. On the synthetic grooms' stage-I-like Gaussians (bench_tracing quality),
+#: F1, SC at the tightest threshold without -> with: eyebrow (0.3 mm) 0.865, 0.640 -> 0.887,
+#: 0.660 (0.6 mm: 0.879, 0.663); eyelash (0.15 mm) 0.934, 0.916 -> 0.956, 0.925 (0.1 mm: 0.950,
+#: 0.922); dense beard (0.3 mm) 0.990, 0.862 -> 0.992, 0.866. The looser thresholds move by at
+#: most +0.007.
+SMOOTH_PRESETS = {
+    "eyebrow": SmoothConfig(sigma_mm=0.3),
+    "eyelash": SmoothConfig(sigma_mm=0.15),
+    "beard": SmoothConfig(sigma_mm=0.3),
+    "mustache": SmoothConfig(sigma_mm=0.3),
+    "stubble": SmoothConfig(sigma_mm=0.3),
+}
 
 
 def smooth_strands(s: Strands, cfg: SmoothConfig, step_mm: float) -> Strands:
