@@ -15,6 +15,7 @@ monotonicity tests), keeping the longer strand plus the shorter one's remainder.
 
 from __future__ import annotations
 
+import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -132,7 +133,7 @@ def link_candidates(
         if not cnt.sum():
             continue
         a = np.repeat(np.arange(lo, hi), cnt)
-        b = np.fromiter((j for h in hits for j in h), np.int64, int(cnt.sum()))
+        b = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
         # each valid pair lies in both ends' cones, so it is found from both: keep a < b
         ok = a < b
         a, b = a[ok], b[ok]
