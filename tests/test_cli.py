@@ -120,16 +120,9 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert set(s.region_names) == {"eyebrow"}
     rec = json.loads((d / "strands.usdc.json").read_text())
     # without orientation maps step II.0 is reported as skipped, so every run has the same steps
-    assert set(rec["timings_s"]) == {
-        "filter",
-        "reorient",
-        "split",
-        "mean-shift",
-        "trace",
-        "stitch",
-        "smooth",
-        "ground",
-    }
+    from strandcap.stages.tracing import TRACE_STEPS
+
+    assert set(rec["timings_s"]) == {*TRACE_STEPS, "ground", "smooth"}
     assert rec["trace_preset"]["radius_mm"] == 0.2  # the eyebrow preset
     r = run("eval", out, d / "gt.npz", "--region", "eyebrow")
     assert r.returncode == 0, r.stderr
