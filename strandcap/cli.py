@@ -721,7 +721,7 @@ def trace_cmd(
             "mesh": str(mesh),
             "gravity": list(g_vec),
             "unit_mm": unit_mm,
-            "tracing": dataclasses.asdict(tcfg),
+            "tracing": dataclasses.asdict(tcfg.with_presets()),
             "trace_preset": dataclasses.asdict(tcfg.trace_config()),
             "grounding": dataclasses.asdict(gcfg) if ground else None,
             "gaussians": len(g),

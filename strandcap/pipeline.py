@@ -148,6 +148,10 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     from strandcap.stages.tracing import trace_gaussians
 
     cfg = cfg.resolved()
+    try:  # after every override (a region set by hand picks its own presets)
+        cfg = dataclasses.replace(cfg, tracing=cfg.tracing.with_presets())
+    except ValueError as exc:
+        raise StrandcapError(f"tracing: {exc}") from None
     out = Path(out)
     cap = load_capture(capture_path, CaptureOptions(unit_mm=unit_mm, regions=(cfg.region,)))
     try:

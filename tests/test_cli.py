@@ -202,6 +202,10 @@ def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
         assert (out / name).exists(), name
     summary = json.loads((out / "summary.json").read_text())
     assert list(summary["stages"]) == ["orientation", "gaussians", "strands"]
+    # the saved configuration lists the stage II values in force, presets included
+    tracing = json.loads((out / "config.json").read_text())["tracing"]
+    for group in ("mean_shift", "trace", "stitch", "smooth"):
+        assert isinstance(tracing[group], dict), group
     assert all(rec["seconds"] >= 0 and rec["peak_rss_mb"] > 0 for rec in summary["stages"].values())
     before = (out / "strands.npz").stat().st_mtime_ns
     r = run(*args)

@@ -54,8 +54,10 @@ def test_resuming_from_a_checkpoint_gives_the_uninterrupted_result(tiny, tmp_pat
     resumed, hist = train_gaussians(cap, views, small_cfg(), depth, run_dir=tmp_path / "b")
     assert len(hist["loss"]) == 20  # only the remaining iterations ran
     assert len(resumed) == len(straight)
-    np.testing.assert_allclose(resumed.means, straight.means, atol=1e-5)
-    np.testing.assert_allclose(resumed.opacity_logits, straight.opacity_logits, atol=1e-4)
+    # bit for bit: the checkpoint holds everything the schedule depends on (the start's scene
+    # extent too; one recomputed from the moved means gave 2.5e-4 differences)
+    np.testing.assert_array_equal(resumed.means, straight.means)
+    np.testing.assert_array_equal(resumed.opacity_logits, straight.opacity_logits)
 
 
 def test_hidden_everywhere_is_the_gate_in_every_view():

@@ -227,11 +227,12 @@ def to_gaussian_set(params: dict) -> GaussianSet:
     return GaussianSet(g["means"], g["log_scales"], g["quats"], g["opacity_logits"], g["sh0"][:, None, :])
 
 
-def _save_checkpoint(path: Path, params, opt, it, grad_acc, grad_cnt, cfg):
+def _save_checkpoint(path: Path, params, opt, it, grad_acc, grad_cnt, cfg, extent):
     from strandcap.io.atomic import atomic_path
 
     state = {
         "iteration": it,
+        "extent": extent,
         "params": {k: v.detach().cpu() for k, v in params.items()},
         "optimizer": opt.state_dict(),
         "grad_acc": grad_acc.cpu(),
@@ -273,7 +274,9 @@ def train_gaussians(
     if ckpt is not None and ckpt.exists():
         state = torch.load(ckpt, map_location=device, weights_only=False)
         params = {k: torch.nn.Parameter(v.to(device)) for k, v in state["params"].items()}
-        extent = _extent(params["means"].detach())
+        # the scene extent of the start, which scales the learning rate and densification: the
+        # means have moved since, and an extent taken from them would change the schedule
+        extent = float(state["extent"]) if "extent" in state else _extent(params["means"].detach())
         opt = _optimizer(params, cfg, extent)
         opt.load_state_dict(state["optimizer"])
         grad_acc, grad_cnt = state["grad_acc"].to(device), state["grad_cnt"].to(device)
@@ -366,7 +369,7 @@ def train_gaussians(
         if on_iteration is not None:
             on_iteration(it, {"loss": loss, "psnr": p_snr, "count": len(params["means"])})
         if ckpt is not None and cfg.checkpoint_every and (it + 1) % cfg.checkpoint_every == 0:
-            _save_checkpoint(ckpt, params, opt, it + 1, grad_acc, grad_cnt, cfg)
+            _save_checkpoint(ckpt, params, opt, it + 1, grad_acc, grad_cnt, cfg, extent)
     history["seconds"] = time.perf_counter() - t0
     history["params"] = params
     return to_gaussian_set(params), history

@@ -88,6 +88,17 @@ class TracingConfig:
         """The smoothing parameters in force: ``smooth``, else the region's preset."""
         return self._preset(self.smooth, SMOOTH_PRESETS)
 
+    def with_presets(self) -> TracingConfig:
+        """A copy with every preset group (None) filled with the region's preset, so that a
+        saved configuration lists the values in force."""
+        return dataclasses.replace(
+            self,
+            mean_shift=self.mean_shift_config(),
+            trace=self.trace_config(),
+            stitch=self.stitch_config(),
+            smooth=self.smooth_config(),
+        )
+
 
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
 #: the paper's captures resolve single hairs (a few hair widths per pixel at most).
