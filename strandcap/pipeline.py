@@ -62,6 +62,19 @@ class ReconstructConfig:
         )
 
 
+#: Version of each stage's algorithm, part of its fingerprint: a bump makes existing run folders
+#: redo that stage (and the ones after it) instead of reusing outputs the old code wrote.
+#: strands 2: smoothing after grounding (step II.4).
+STAGE_VERSIONS = {"orientation": 1, "gaussians": 1, "strands": 2}
+
+
+def _stage_fingerprint(stage: str, *configs) -> str:
+    """Fingerprint of a stage's configurations and its :data:`STAGE_VERSIONS` entry (version 1
+    adds nothing, so folders written before versions existed keep their fingerprints)."""
+    version = STAGE_VERSIONS[stage]
+    return "".join(_fingerprint(c) for c in configs) + (f"v{version}" if version > 1 else "")
+
+
 def _fingerprint(obj) -> str:
     return hashlib.sha256(
         json.dumps(dataclasses.asdict(obj), sort_keys=True, default=str).encode()
@@ -173,7 +186,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
 
         # stage 0: orientation maps
         t = time.perf_counter()
-        fp0 = _fingerprint(cfg.orientation)
+        fp0 = _stage_fingerprint("orientation", cfg.orientation)
         names = [f"orientation/{v.name}.npz" for v in cap.views]
         # maps of an interrupted stage 0 with the same configuration are kept (atomic files)
         reuse = run.state.get("orientation_started") == fp0
@@ -191,7 +204,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         # stage I: depth-gated Gaussians (resumes from its checkpoint)
         t = time.perf_counter()
         g_cfg = cfg.gaussians
-        fp1 = _fingerprint(g_cfg) + fp0
+        fp1 = _stage_fingerprint("gaussians", g_cfg) + fp0
         stage1_reused = run.done("gaussians", fp1, ["gaussians.ply"])
         depth = None  # mesh depth per view: stage I's gate, then stage II.0's visibility test
         if stage1_reused:
@@ -244,7 +257,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)
             cfg = dataclasses.replace(cfg, tracing=tracing)
             write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
-        fp2 = _fingerprint(cfg.tracing) + _fingerprint(cfg.grounding) + fp1
+        fp2 = _stage_fingerprint("strands", cfg.tracing, cfg.grounding) + fp1
         outputs = ["strands.npz", "strands.usdc", "strands.hair"]
         strands_reused = run.done("strands", fp2, outputs)
         if strands_reused:

@@ -111,3 +111,19 @@ def test_adaptation_stops_growing_past_the_coarsest_footprint():
     a = adapt_to_footprint(cfg, COARSEST_ADAPTED_FOOTPRINT_MM)
     b = adapt_to_footprint(cfg, 5 * COARSEST_ADAPTED_FOOTPRINT_MM)
     assert a == b
+
+
+def test_a_stage_version_bump_changes_only_that_stage_fingerprint(monkeypatch):
+    from strandcap import pipeline
+    from strandcap.pipeline import ReconstructConfig
+
+    cfg = ReconstructConfig(region="eyebrow").resolved()
+    before = {st: pipeline._stage_fingerprint(st, cfg.tracing) for st in pipeline.STAGE_VERSIONS}
+    # version 1 adds nothing: folders written before versions existed keep their fingerprints
+    assert pipeline._stage_fingerprint("orientation", cfg.orientation) == pipeline._fingerprint(
+        cfg.orientation
+    )
+    monkeypatch.setitem(pipeline.STAGE_VERSIONS, "strands", pipeline.STAGE_VERSIONS["strands"] + 1)
+    after = {st: pipeline._stage_fingerprint(st, cfg.tracing) for st in pipeline.STAGE_VERSIONS}
+    assert after["strands"] != before["strands"]
+    assert after["orientation"] == before["orientation"] and after["gaussians"] == before["gaussians"]
