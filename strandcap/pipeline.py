@@ -165,6 +165,9 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         cfg = dataclasses.replace(cfg, tracing=cfg.tracing.with_presets())
     except ValueError as exc:
         raise StrandcapError(f"tracing: {exc}") from None
+    bad = cfg.tracing.problems()
+    if bad:
+        raise StrandcapError(f"configuration: {bad[0]}")
     out = Path(out)
     cap = load_capture(capture_path, CaptureOptions(unit_mm=unit_mm, regions=(cfg.region,)))
     try:

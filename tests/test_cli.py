@@ -216,6 +216,24 @@ def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
     assert not (tmp_path / "run2").exists()
 
 
+def test_a_bad_tracing_value_fails_before_any_output(tmp_path):
+    write_native_capture(tmp_path / "cap", n_views=4, size=(96, 72), hair=True)
+    out = tmp_path / "run"
+    r = run(
+        "reconstruct",
+        tmp_path / "cap",
+        "--region",
+        "eyebrow",
+        "--out",
+        out,
+        "--set",
+        "tracing.trace.step_mm=-0.3",
+    )
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "tracing.trace.step_mm must be a finite number of at least 0" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
 def test_a_run_killed_in_stage_one_resumes_and_leaves_nothing_partial(tmp_path):
     import json
     import os

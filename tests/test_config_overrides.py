@@ -127,3 +127,19 @@ def test_a_stage_version_bump_changes_only_that_stage_fingerprint(monkeypatch):
     after = {st: pipeline._stage_fingerprint(st, cfg.tracing) for st in pipeline.STAGE_VERSIONS}
     assert after["strands"] != before["strands"]
     assert after["orientation"] == before["orientation"] and after["gaussians"] == before["gaussians"]
+
+
+def test_bad_tracing_values_are_named_before_a_run_starts():
+    from strandcap.cli import _reconstruct_config
+
+    assert _reconstruct_config("eyebrow", None, True, "auto", 0).tracing.problems() == []
+    for text, expected in (
+        ("tracing.smooth.sigma_mm=-1", "tracing.smooth.sigma_mm must be a finite number of at least 0"),
+        ("tracing.trace.step_mm=0", "tracing.trace.step_mm must be above 0"),
+        ("tracing.stitch.link_mm=inf", "tracing.stitch.link_mm must be a finite number"),
+    ):
+        cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=[text])
+        assert any(p.startswith(expected) for p in cfg.tracing.problems()), text
+    # zero is allowed where it turns a step off
+    cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=["tracing.smooth.sigma_mm=0"])
+    assert cfg.tracing.problems() == []

@@ -38,6 +38,22 @@ TRACE_STEPS = ("filter", "reorient", "split", "mean-shift", "trace", "stitch")
 StepCallback = Callable[[str, float, str], None]
 
 
+#: Tracing fields that must be above 0 (the others may be 0, which turns their step off).
+POSITIVE_FIELDS = frozenset(
+    {
+        "filter.split_spacing_mm",
+        "mean_shift.sigma_p_mm",
+        "mean_shift.sigma_d_deg",
+        "mean_shift.radius_mm",
+        "trace.step_mm",
+        "trace.radius_mm",
+        "trace.max_steps",
+        "stitch.overlap_neighbours",
+        "smooth.spacing_mm",
+    }
+)
+
+
 @dataclass
 class TracingConfig:
     """Stage II.
@@ -87,6 +103,27 @@ class TracingConfig:
     def smooth_config(self) -> SmoothConfig:
         """The smoothing parameters in force: ``smooth``, else the region's preset."""
         return self._preset(self.smooth, SMOOTH_PRESETS)
+
+    def problems(self) -> list[str]:
+        """What is wrong with the values in force, one sentence each (empty when all is well):
+        every number must be finite and at least 0, and the sizes in :data:`POSITIVE_FIELDS`
+        above 0. Checked before a run starts, so a bad ``--set`` fails before stage I."""
+        found = []
+        resolved = self.with_presets()
+        for group in dataclasses.fields(resolved):
+            sub = getattr(resolved, group.name)
+            if not dataclasses.is_dataclass(sub):
+                continue
+            for f in dataclasses.fields(sub):
+                v = getattr(sub, f.name)
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    continue
+                name = f"tracing.{group.name}.{f.name}"
+                if not np.isfinite(v) or v < 0:
+                    found.append(f"{name} must be a finite number of at least 0, got {v}")
+                elif v == 0 and f"{group.name}.{f.name}" in POSITIVE_FIELDS:
+                    found.append(f"{name} must be above 0, got {v}")
+        return found
 
     def with_presets(self) -> TracingConfig:
         """A copy with every preset group (None) filled with the region's preset, so that a
