@@ -184,7 +184,7 @@ def test_nearest_within_matches_a_kd_tree(cell_fraction, k):
 
 def test_smoothing_matches_the_reference_keeps_ends_and_lines_and_damps_a_zigzag():
     from strandcap.core.polyline import smooth_reference
-    from strandcap.geometry.curves import smooth_polylines
+    from strandcap.geometry.curves import resample_spacing, smooth_uniform
 
     rng = np.random.default_rng(3)
     t = np.linspace(0, 1, 40)[:, None]
@@ -197,7 +197,8 @@ def test_smoothing_matches_the_reference_keeps_ends_and_lines_and_damps_a_zigzag
     parts = [line, zig, short, single, curve]
     pts = np.vstack(parts)
     offsets = np.r_[0, np.cumsum([len(p) for p in parts])]
-    fast, f_off = smooth_polylines(pts, offsets, 1.0, 0.1)
+    uniform, f_off = resample_spacing(pts, offsets, 0.1)
+    fast = smooth_uniform(uniform, f_off, 1.0, 0.1)
     ref, r_off = smooth_reference(pts, offsets, 1.0, 0.1)
     np.testing.assert_array_equal(f_off, r_off)
     np.testing.assert_allclose(fast, ref, atol=1e-9)

@@ -166,7 +166,8 @@ def reverse_index(offsets: np.ndarray, flip: np.ndarray) -> np.ndarray:
 
 
 def smooth_reference(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float):
-    """Plain numpy version of :func:`strandcap.geometry.curves.smooth_polylines` (for tests)."""
+    """Plain numpy version of :func:`resample_spacing` followed by
+    :func:`strandcap.geometry.curves.smooth_uniform`: ``(points (P', 3), offsets)`` (for tests)."""
     pts, offs = resample_spacing(np.asarray(points, np.float64), offsets, spacing)
     r = int(np.ceil(3.0 * sigma / spacing))
     w = np.exp(-0.5 * (np.arange(-r, r + 1) * spacing / sigma) ** 2)

@@ -107,11 +107,12 @@ def _smooth_fill(points, offsets, taps, out):
     r = (taps.shape[0] - 1) // 2
     for k in numba.prange(offsets.shape[0] - 1):
         a, b = offsets[k], offsets[k + 1]
+        if b - a < 2:  # a one-point strand stays as it is
+            for c in range(3):
+                out[a, c] = points[a, c]
+            continue
         for i in range(a, b):
             for c in range(3):
-                if b - a < 2:
-                    out[i, c] = points[i, c]
-                    continue
                 acc = 0.0
                 for t in range(-r, r + 1):
                     acc += taps[t + r] * _reflected(points, a, b, i + t, c)
@@ -121,7 +122,8 @@ def _smooth_fill(points, offsets, taps, out):
 def smooth_uniform(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float) -> np.ndarray:
     """Gaussian smoothing of strands already sampled every ``spacing`` mm: ``(P, 3)`` float64,
     each point the ``sigma``-mm Gaussian average of its strand, extended past its ends by point
-    reflection (the ends stay where they are, and no strand shortens)."""
+    reflection (the ends stay where they are, and no strand shortens).
+    :func:`strandcap.core.polyline.smooth_reference` is the plain version (resampling first)."""
     if not sigma > 0 or not spacing > 0:
         raise ValueError(f"sigma and spacing must be positive, got {sigma} and {spacing}")
     pts = np.ascontiguousarray(points, np.float64)
@@ -130,11 +132,3 @@ def smooth_uniform(points: np.ndarray, offsets: np.ndarray, sigma: float, spacin
         pts, np.ascontiguousarray(offsets, np.int64), gaussian_taps(float(sigma), float(spacing)), out
     )
     return out
-
-
-def smooth_polylines(points: np.ndarray, offsets: np.ndarray, sigma: float, spacing: float):
-    """Each strand resampled every ``spacing`` mm (:func:`resample_spacing`), then smoothed by
-    :func:`smooth_uniform`: ``(points (P', 3) float64, offsets)``.
-    :func:`strandcap.core.polyline.smooth_reference` is the plain version."""
-    pts, offs = resample_spacing(points, offsets, spacing)
-    return smooth_uniform(pts, offs, sigma, spacing), offs

@@ -302,7 +302,8 @@ def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback
         summary = f"sigma {sm.sigma_mm:.2f} mm along {out.n_strands} strands"
     else:
         summary = "skipped: off (tracing.smooth.sigma_mm=0)"
-    log.info("%-10s %6.2f s  %s", "smooth", time.perf_counter() - t, summary)
+    seconds = time.perf_counter() - t
+    log.info("%-10s %6.2f s  %s", "smooth", seconds, summary)
     if on_step is not None:
-        on_step("smooth", time.perf_counter() - t, summary)
+        on_step("smooth", seconds, summary)
     return out

@@ -22,7 +22,7 @@ from strandcap.geometry.curves import smooth_uniform
 
 @dataclass
 class SmoothConfig:
-    """Gaussian smoothing of stitched strands along arc length.
+    """Gaussian smoothing of grounded strands along arc length.
 
     Attributes:
         sigma_mm: the Gaussian's standard deviation along the strand, mm; 0 turns the step off

@@ -313,7 +313,8 @@ def _crowded(grid: PointGrid, n_nearest: int) -> bool:
     points: then the ball of half the reach around it (half a cell's volume) holds the nearest
     ``n_nearest``, and a grid of half-reach cells finds them after one shell. Sparser sets keep
     reach-sized cells, whose 3^3 block is fewer lookups (the dense eyebrow demo: 267 points
-    within reach, 3.7 s a call with reach cells, 0.9 s with half-reach ones)."""
+    within reach, 1.6 s a call with reach cells, 1.0 s with half-reach ones; the sparse long
+    beard: 5.5 s and 12.3 s)."""
     counts = np.diff(grid.cell_start).astype(np.float64)
     return float((counts**2).sum()) > 2.0 * n_nearest * max(float(counts.sum()), 1.0)
 
