@@ -53,6 +53,33 @@ class ReconstructConfig:
     adapt_tracing: bool = True
     report: bool = True
 
+    def problems(self) -> list[str]:
+        """What is wrong with the values of every stage (presets resolved), one sentence each:
+        every number finite and at least 0, sizes above 0, shares at most 1
+        (:mod:`strandcap.config_checks`). Checked before a run starts, so a bad ``--set`` fails
+        before any work or output."""
+        from strandcap.config_checks import value_problems
+        from strandcap.stages import gaussians, grounding, orientation
+
+        cfg = self.resolved()
+        return [
+            *value_problems(cfg.orientation, "orientation.", orientation.gabor.POSITIVE_FIELDS),
+            *value_problems(
+                cfg.gaussians,
+                "gaussians.",
+                gaussians.config.POSITIVE_FIELDS,
+                gaussians.config.FRACTION_FIELDS,
+            ),
+            *cfg.tracing.problems(),
+            *value_problems(
+                cfg.grounding,
+                "grounding.",
+                grounding.regions.POSITIVE_FIELDS,
+                grounding.regions.FRACTION_FIELDS,
+                grounding.regions.SIGNED_FIELDS,
+            ),
+        ]
+
     def resolved(self) -> ReconstructConfig:
         return dataclasses.replace(
             self,
@@ -165,7 +192,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         cfg = dataclasses.replace(cfg, tracing=cfg.tracing.with_presets())
     except ValueError as exc:
         raise StrandcapError(f"tracing: {exc}") from None
-    bad = cfg.tracing.problems()
+    bad = cfg.problems()
     if bad:
         raise StrandcapError(f"configuration: {bad[0]}")
     out = Path(out)

@@ -216,21 +216,20 @@ def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
     assert not (tmp_path / "run2").exists()
 
 
-def test_a_bad_tracing_value_fails_before_any_output(tmp_path):
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ("tracing.trace.step_mm=-0.3", "tracing.trace.step_mm must be a finite number of at least 0"),
+        ("gaussians.densify.every=0", "gaussians.densify.every must be above 0"),
+        ("grounding.beard.vote_fraction=1.5", "grounding.beard.vote_fraction must lie between 0 and 1"),
+    ],
+)
+def test_a_bad_configuration_value_fails_before_any_output(tmp_path, setting, message):
     write_native_capture(tmp_path / "cap", n_views=4, size=(96, 72), hair=True)
     out = tmp_path / "run"
-    r = run(
-        "reconstruct",
-        tmp_path / "cap",
-        "--region",
-        "eyebrow",
-        "--out",
-        out,
-        "--set",
-        "tracing.trace.step_mm=-0.3",
-    )
+    r = run("reconstruct", tmp_path / "cap", "--region", "eyebrow", "--out", out, "--set", setting)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
-    assert "tracing.trace.step_mm must be a finite number of at least 0" in r.stderr
+    assert message in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
 
 

@@ -143,3 +143,30 @@ def test_bad_tracing_values_are_named_before_a_run_starts():
     # zero is allowed where it turns a step off
     cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=["tracing.smooth.sigma_mm=0"])
     assert cfg.tracing.problems() == []
+
+
+def test_bad_values_of_every_stage_are_named_before_a_run_starts():
+    from strandcap.cli import _reconstruct_config
+
+    for region in ("eyebrow", "eyelash", "beard", "mustache", "stubble"):
+        assert _reconstruct_config(region, None, True, "auto", 0).problems() == [], region
+    for text, expected in (
+        ("gaussians.densify.every=0", "gaussians.densify.every must be above 0"),
+        ("gaussians.densify.stop_fraction=1.5", "gaussians.densify.stop_fraction must lie between 0 and 1"),
+        ("gaussians.init.scale_mm=-0.1", "gaussians.init.scale_mm must be a finite number of at least 0"),
+        ("gaussians.optim.means_lr=inf", "gaussians.optim.means_lr must be a finite number"),
+        ("orientation.dog_sigmas=[0.4, 0]", "orientation.dog_sigmas must be above 0"),
+        ("orientation.n_orientations=0", "orientation.n_orientations must be above 0"),
+        ("grounding.beard.vote_fraction=2", "grounding.beard.vote_fraction must lie between 0 and 1"),
+        ("grounding.eyebrow.completion.max_grow_mm=-3", "grounding.eyebrow.completion.max_grow_mm must be"),
+        ("tracing.stitch.enclosed_fraction=1.2", "tracing.stitch.enclosed_fraction must lie between 0 and 1"),
+    ):
+        cfg = _reconstruct_config("eyebrow", None, True, "auto", 0, sets=[text])
+        assert any(p.startswith(expected) for p in cfg.problems()), (text, cfg.problems())
+    # signed fields (a direction) may be negative; zero where it turns a step off is fine
+    ok = [
+        "grounding.eyebrow.front=[0, 0, -1]",
+        "gaussians.densify.reset_every=0",
+        "gaussians.holdout_every=0",
+    ]
+    assert _reconstruct_config("eyebrow", None, True, "auto", 0, sets=ok).problems() == []

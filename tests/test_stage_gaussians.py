@@ -168,3 +168,14 @@ def test_cropped_stage_losses_match_the_full_image_reference():
     assert v1 == pytest.approx(v2, rel=1e-10)
     for a, b in zip(g1, g2, strict=True):
         assert torch.allclose(a, b, rtol=1e-8, atol=1e-12)
+
+
+def test_densification_stops_before_the_end_of_a_short_run(tiny):
+    cap, views, depth = tiny
+    cfg = small_cfg(iterations=60)
+    cfg.densify.stop, cfg.densify.stop_fraction = 1000, 0.5  # the fraction comes first
+    assert cfg.densify_stop() == 30
+    _, hist = train_gaussians(cap, views, cfg, depth)
+    counts = hist["count"]
+    assert len(set(counts[:30])) > 1  # it densified (or pruned) before
+    assert len(set(counts[30:])) == 1  # and never after 30 of 60

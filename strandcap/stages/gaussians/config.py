@@ -4,6 +4,29 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+#: Stage I fields that must be above 0 (``densify.every`` is a modulus; a zero count or size
+#: leaves nothing to optimise).
+POSITIVE_FIELDS = frozenset(
+    {
+        "iterations",
+        "init.count",
+        "init.candidates_factor",
+        "init.scale_mm",
+        "densify.every",
+        "densify.max_gaussians",
+    }
+)
+#: Stage I fields that are shares or opacities, between 0 and 1.
+FRACTION_FIELDS = frozenset(
+    {
+        "init.matte_threshold",
+        "densify.stop_fraction",
+        "densify.prune_opacity",
+        "densify.reset_opacity",
+        "loss.ssim_weight",
+    }
+)
+
 
 @dataclass
 class InitConfig:
@@ -63,6 +86,12 @@ class DensifyConfig:
 
     Attributes:
         start, stop, every: densify between these iterations, every so often.
+        stop_fraction: and never in the last (1 - this) of a run: the Gaussians added last
+            need iterations to settle before export. 3DGS densifies through half of its 30k
+            iterations; 0.8 is the 3000-iteration preset's 2400. Without it, the demo's
+            1500-iteration run densified to its end (stop 2400): stopping at 1200 gave 75k
+            Gaussians instead of 87k, 4% less stage I time and the same held-out IoU, and
+            F1 / SC 0.960 / 0.840 against 0.957 / 0.835 (benchmarks/README.md).
         grad_threshold: clone / split Gaussians whose mean screen-space gradient (in
             normalised device units, as 3DGS) exceeds this (3DGS: 2e-4).
         split_scale_fraction: split (instead of clone) when the largest scale exceeds this
@@ -80,6 +109,7 @@ class DensifyConfig:
 
     start: int = 300
     stop: int = 2400
+    stop_fraction: float = 0.8
     every: int = 100
     grad_threshold: float = 2e-4
     split_scale_fraction: float = 0.01
@@ -134,6 +164,11 @@ class GaussianStageConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     densify: DensifyConfig = field(default_factory=DensifyConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+
+    def densify_stop(self) -> int:
+        """First iteration without densification: ``densify.stop``, or ``stop_fraction`` of
+        the run if that comes first."""
+        return min(self.densify.stop, int(self.densify.stop_fraction * self.iterations))
 
 
 def preset(region: str, **changes) -> GaussianStageConfig:

@@ -311,6 +311,8 @@ def train_gaussians(
     t0 = time.perf_counter()
     o = cfg.optim
     end = cfg.iterations if stop_after is None else min(stop_after, cfg.iterations)
+    densify_stop = cfg.densify_stop()
+    reset_stop = min(densify_stop, 0.6 * cfg.iterations)
     for it in range(start, end):
         frac = it / max(cfg.iterations - 1, 1)
         lr = extent * math.exp(math.log(o.means_lr) * (1 - frac) + math.log(o.means_lr_final) * frac)
@@ -334,7 +336,7 @@ def train_gaussians(
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         d = cfg.densify
-        if it < d.stop:
+        if it < densify_stop:
             with torch.no_grad():
                 g2 = out.projected.means2d.grad
                 if g2 is not None:
@@ -345,7 +347,7 @@ def train_gaussians(
         opt.step()
         with torch.no_grad():
             params["quats"].data /= params["quats"].data.norm(dim=1, keepdim=True).clamp_min(1e-12)
-        if d.start <= it < d.stop and it % d.every == 0 and it > 0:
+        if d.start <= it < densify_stop and it % d.every == 0 and it > 0:
             gen = torch.Generator(device=device).manual_seed(cfg.seed + it)
             c, s, p = _densify(params, opt, grad_acc, grad_cnt, cfg, extent, gen)
             if cfg.gate and d.prune_hidden:
@@ -359,7 +361,7 @@ def train_gaussians(
             grad_cnt = torch.zeros(len(params["means"]), device=device)
             log.debug("iteration %d: cloned %d, split %d, pruned %d -> %d", it, c, s, p, len(params["means"]))
         # no reset late in the run: opacities need time to recover before export
-        if d.reset_every and it > 0 and it % d.reset_every == 0 and it < min(d.stop, 0.6 * cfg.iterations):
+        if d.reset_every and it > 0 and it % d.reset_every == 0 and it < reset_stop:
             _reset_opacity(params, opt, d.reset_opacity)
         loss = float(terms["total"].detach())
         p_snr = psnr(rgb.detach(), view.target)

@@ -42,6 +42,22 @@ LABEL_ALIASES = {
 }
 
 
+#: Stage III fields that must be above 0, that are shares (0 to 1), and that are signed
+#: (points and directions), for :func:`strandcap.config_checks.value_problems`.
+POSITIVE_FIELDS = frozenset(
+    {
+        "beard.direction_mm",
+        "eyelash.direction_mm",
+        "eyebrow.strips",
+        "beard.completion.neighbours",
+        "eyelash.completion.neighbours",
+        "eyebrow.completion.neighbours",
+    }
+)
+FRACTION_FIELDS = frozenset({"beard.gravity_weight", "beard.vote_fraction", "eyelash.vote_fraction"})
+SIGNED_FIELDS = frozenset({"eyebrow.front", "eyebrow.midline"})
+
+
 @dataclass
 class GroundingConfig:
     """Stage III.

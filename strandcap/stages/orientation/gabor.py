@@ -24,6 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+#: Stage 0 fields that must be above 0 (all of them: counts, widths and a frequency).
+POSITIVE_FIELDS = frozenset(
+    {"n_orientations", "dog_sigmas", "frequency", "sigma_x", "sigma_y", "eps", "chunk"}
+)
+
 
 @dataclass
 class OrientationConfig:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from strandcap.config_checks import value_problems
 from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
@@ -52,6 +53,8 @@ POSITIVE_FIELDS = frozenset(
         "smooth.spacing_mm",
     }
 )
+#: Tracing fields that are shares, between 0 and 1.
+FRACTION_FIELDS = frozenset({"stitch.enclosed_fraction", "stitch.min_change_fraction", "reorient.min_matte"})
 
 
 @dataclass
@@ -108,22 +111,7 @@ class TracingConfig:
         """What is wrong with the values in force, one sentence each (empty when all is well):
         every number must be finite and at least 0, and the sizes in :data:`POSITIVE_FIELDS`
         above 0. Checked before a run starts, so a bad ``--set`` fails before stage I."""
-        found = []
-        resolved = self.with_presets()
-        for group in dataclasses.fields(resolved):
-            sub = getattr(resolved, group.name)
-            if not dataclasses.is_dataclass(sub):
-                continue
-            for f in dataclasses.fields(sub):
-                v = getattr(sub, f.name)
-                if isinstance(v, bool) or not isinstance(v, int | float):
-                    continue
-                name = f"tracing.{group.name}.{f.name}"
-                if not np.isfinite(v) or v < 0:
-                    found.append(f"{name} must be a finite number of at least 0, got {v}")
-                elif v == 0 and f"{group.name}.{f.name}" in POSITIVE_FIELDS:
-                    found.append(f"{name} must be above 0, got {v}")
-        return found
+        return value_problems(self.with_presets(), "tracing.", POSITIVE_FIELDS, FRACTION_FIELDS)
 
     def with_presets(self) -> TracingConfig:
         """A copy with every preset group (None) filled with the region's preset, so that a
