@@ -52,11 +52,10 @@ def main() -> None:
     q = MeshQuery(cap.mesh)
     f = footprint_mm_per_px(g, cap.cameras)
     maps = [load_orientations(a.run / "orientation" / f"{v.name}.npz") for v in cap.views]
-    evidence = OrientationEvidence(
-        cap.cameras,
-        [m.angle for m in maps],
-        [m.confidence for m in maps],
-        [v.mattes.get(a.region) for v in cap.views],
+    evidence = OrientationEvidence.from_maps(
+        cap,
+        [(m.angle, m.confidence) for m in maps],
+        a.region,
         [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
     )
     paper = TracingConfig(region=a.region)

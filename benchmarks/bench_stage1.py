@@ -1,7 +1,7 @@
 """Stage I (issue 5): depth-gated Gaussian optimisation on synthetic captures, with and without
 the gate (same seed, same iterations), then stages II+III on its output.
 
-    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard ...] [--subsurface]
+    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard|beard_patch ...] [--subsurface]
 
 Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
 whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
@@ -34,10 +34,11 @@ from common import peak_rss_mb, report  # noqa: E402
 
 from strandcap.eval import evaluate  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.pipeline import stage_two_tracing, trace_and_ground  # noqa: E402
 from strandcap.stages.gaussians import evaluate_views, prepare_views, preset, train_gaussians  # noqa: E402
-from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
+from strandcap.stages.grounding import GroundingConfig  # noqa: E402
 from strandcap.stages.orientation import orientation_map  # noqa: E402
-from strandcap.stages.tracing import TracingConfig, trace_gaussians  # noqa: E402
+from strandcap.stages.tracing import TracingConfig, footprint_mm_per_px  # noqa: E402
 from strandcap.synth.capture import SynthConfig, synthesize  # noqa: E402
 from strandcap.synth.render import RenderConfig  # noqa: E402
 
@@ -50,6 +51,21 @@ CASES = {
     ),
     "beard": dict(
         synth=SynthConfig(groom="beard", views=16, resolution=256, count=3000, render=RenderConfig(spp=32)),
+        region="beard",
+        iterations=1500,
+    ),
+    # a small patch of the full-density beard on the chin (~600 strands rooted within 15 mm),
+    # framed on it: 0.22 mm per pixel, where "beard" above spreads 3,000 strands over the whole
+    # beard at 0.83 mm per pixel (a hair covers 8% of a pixel, and matte > 0.5 only where
+    # several overlap)
+    "beard_patch": dict(
+        synth=SynthConfig(
+            groom="beard",
+            views=16,
+            resolution=256,
+            patch=(0.0, -95.0, 28.0, 15.0),
+            render=RenderConfig(spp=32),
+        ),
         region="beard",
         iterations=1500,
     ),
@@ -130,13 +146,10 @@ def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
         t2 = time.perf_counter()
-        strands = ground(
-            trace_gaussians(g, cap.mesh, TracingConfig(region=spec["region"]), q),
-            cap.mesh,
-            cap.gravity,
-            GroundingConfig(region=spec["region"]),
-            q,
-        )
+        # stages II+III as `strandcap reconstruct` runs them (footprint adaptation, step II.0's
+        # directions from the maps, smoothing)
+        tracing = stage_two_tracing(TracingConfig(region=spec["region"]), footprint_mm_per_px(g, cap.cameras))
+        strands = trace_and_ground(g, cap, ori, tracing, GroundingConfig(region=spec["region"]), q, depth)
         sev = evaluate(strands, sc.strands, region=spec["region"])
         rows.append(
             {

@@ -602,12 +602,7 @@ def _capture_orientation_evidence(cap, folder: Path, region: str):
         return None
     maps = [load_orientations(p) for p in paths]
     log.info("stage II.0: directions from the %d orientation maps in %s", len(maps), folder)
-    return OrientationEvidence(
-        cap.cameras,
-        [m.angle for m in maps],
-        [m.confidence for m in maps],
-        [v.mattes.get(region) for v in cap.views] if region != "auto" else None,
-    )
+    return OrientationEvidence.from_maps(cap, [(m.angle, m.confidence) for m in maps], region)
 
 
 def _parse_vector(text: str, what: str):

@@ -172,6 +172,51 @@ def orientation_stage(capture, folder: Path, cfg: OrientationConfig, reuse: bool
     return maps
 
 
+def stage_two_tracing(tracing: TracingConfig, footprint_mm: float) -> TracingConfig:
+    """The stage II parameters a run uses for Gaussians fitted at ``footprint_mm`` per pixel:
+    :func:`~strandcap.stages.tracing.adapt_to_footprint`, knowing that a run has the
+    orientation maps (step II.0 then applies wherever its footprint test passes)."""
+    from strandcap.stages.tracing import adapt_to_footprint
+
+    return adapt_to_footprint(tracing, footprint_mm, tracing.reorient.applies(footprint_mm))
+
+
+def trace_and_ground(
+    g,
+    capture,
+    maps,
+    tracing: TracingConfig,
+    grounding: GroundingConfig,
+    query=None,
+    depth_maps=None,
+    on_step=None,
+):
+    """Stages II and III as ``reconstruct`` runs them: trace ``g`` (with step II.0's
+    directions from the stage 0 ``maps``, ``[(angle, confidence), ...]`` per view, when
+    ``tracing.reorient`` is enabled), ground on the capture's mesh, then smooth (step II.4).
+
+    ``tracing`` is used as given (see :func:`stage_two_tracing` for a run's adaptation);
+    ``depth_maps`` (per view, mm) are computed when None. ``on_step(name, seconds, summary)``
+    after every step. Returns the grounded Strands (mm).
+    """
+    from strandcap.geometry import MeshQuery
+    from strandcap.stages.grounding import ground
+    from strandcap.stages.tracing import OrientationEvidence, smooth_after_grounding, trace_gaussians
+
+    q = query or MeshQuery(capture.mesh)
+    on_step = on_step or (lambda *_: None)
+    evidence = None
+    if tracing.reorient.enabled:
+        if depth_maps is None:
+            depth_maps = [q.depth_map(capture.cameras, i) for i in range(len(capture.views))]
+        evidence = OrientationEvidence.from_maps(capture, maps, tracing.region, depth_maps)
+    s = trace_gaussians(g, capture.mesh, tracing, q, on_step=on_step, evidence=evidence)
+    t = time.perf_counter()
+    s = ground(s, capture.mesh, capture.gravity, grounding, q)
+    on_step("ground", time.perf_counter() - t, f"{int(s.grounded.sum())} of {s.n_strands} grounded")
+    return smooth_after_grounding(s, tracing, on_step)
+
+
 def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progress=None) -> dict:
     """Reconstruct ``cfg.region`` of the capture at ``capture_path`` into the folder ``out``.
 
@@ -184,8 +229,6 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     from strandcap.io import CaptureOptions, load_capture, read_gaussians, write_gaussians, write_strands
     from strandcap.io.atomic import write_text_atomic
     from strandcap.stages.gaussians import evaluate_views, pick_device, prepare_views, train_gaussians
-    from strandcap.stages.grounding import ground
-    from strandcap.stages.tracing import trace_gaussians
 
     cfg = cfg.resolved()
     try:  # after every override (a region set by hand picks its own presets)
@@ -278,11 +321,10 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
 
         # stages II + III
         t = time.perf_counter()
-        from strandcap.stages.tracing import adapt_to_footprint, footprint_mm_per_px, smooth_after_grounding
+        from strandcap.stages.tracing import footprint_mm_per_px
 
         footprint = footprint_mm_per_px(g, cap.cameras)
-        reoriented = cfg.tracing.reorient.applies(footprint)  # the run always has the maps
-        tracing = adapt_to_footprint(cfg.tracing, footprint, reoriented) if cfg.adapt_tracing else cfg.tracing
+        tracing = stage_two_tracing(cfg.tracing, footprint) if cfg.adapt_tracing else cfg.tracing
         if tracing is not cfg.tracing:
             log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)
             cfg = dataclasses.replace(cfg, tracing=tracing)
@@ -303,22 +345,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
                 if progress:
                     progress("strands", (name, what))
 
-            evidence = None
-            if cfg.tracing.reorient.enabled:
-                from strandcap.stages.tracing import OrientationEvidence
-
-                evidence = OrientationEvidence(
-                    cap.cameras,
-                    [angle for angle, _ in ori],
-                    [conf for _, conf in ori],
-                    [v.mattes.get(cfg.region) for v in cap.views],
-                    depth or [q.depth_map(cap.cameras, i) for i in range(len(cap.views))],
-                )
-            s = trace_gaussians(g, cap.mesh, cfg.tracing, q, on_step=on_step, evidence=evidence)
-            t3 = time.perf_counter()
-            s = ground(s, cap.mesh, cap.gravity, cfg.grounding, q)
-            on_step("ground", time.perf_counter() - t3, f"{int(s.grounded.sum())} of {s.n_strands} grounded")
-            s = smooth_after_grounding(s, cfg.tracing, on_step)
+            s = trace_and_ground(g, cap, ori, cfg.tracing, cfg.grounding, q, depth, on_step)
             if s.n_strands == 0:
                 raise StrandcapError(
                     f"{capture_path}: no strands could be traced from the {cfg.region} Gaussians"

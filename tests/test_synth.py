@@ -273,3 +273,24 @@ def test_stage_one_like_axes_carry_no_root_direction(skin):
     _, nn = cKDTree(s.points).query(g.means[true])
     signed = np.sum(g.principal_axes()[true] * s.tangents()[nn], 1)
     assert 0.4 < np.mean(signed > 0) < 0.6
+
+
+def test_a_patch_keeps_the_strands_rooted_near_its_centre_and_frames_them(tmp_path):
+    pytest.importorskip("mitsuba")
+    from strandcap.synth.capture import SynthConfig, synthesize
+    from strandcap.synth.render import RenderConfig
+
+    centre, radius = np.array([0.0, -95.0, 28.0]), 15.0
+    base = dict(groom="beard", views=2, resolution=48, count=3000, render=RenderConfig(spp=1))
+    whole = synthesize(SynthConfig(**base))
+    patch = synthesize(SynthConfig(**base, patch=(*centre, radius)))
+    near = np.linalg.norm(whole.strands.roots - centre, axis=1) <= radius
+    assert 0 < patch.strands.n_strands == near.sum() < whole.strands.n_strands
+    np.testing.assert_allclose(patch.strands.points, whole.strands[near].points)
+    # the cameras look at the patch and frame 3 x radius: a pixel covers less than before
+    f_whole, f_patch = whole.capture.cameras.Ks[0, 0, 0], patch.capture.cameras.Ks[0, 0, 0]
+    assert f_patch > 3 * f_whole
+    uv, _ = patch.capture.cameras.project(centre[None], 0)
+    np.testing.assert_allclose(uv[0], [24, 24], atol=1.0)
+    with pytest.raises(ValueError, match="no beard strand is rooted within"):
+        synthesize(SynthConfig(**base, patch=(0.0, 500.0, 0.0, 1.0)))

@@ -46,6 +46,10 @@ class SynthConfig:
         render: Mitsuba settings.
         overrides: extra GroomStyle field overrides.
         only_views: render just these views of the rig (previews); default all.
+        patch: ``(x, y, z, radius)`` mm: keep only the strands rooted within ``radius`` of
+            that point of the head, and frame the cameras on it (a field of view of 3 x
+            radius) instead of the whole region: a small patch of the groom at its full
+            density, seen closely. None (default): the whole region.
     """
 
     groom: str = "eyebrow"
@@ -59,6 +63,7 @@ class SynthConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
     overrides: dict = field(default_factory=dict)
     only_views: tuple[int, ...] | None = None
+    patch: tuple[float, float, float, float] | None = None
 
 
 def camera_rig(target, width_mm: float, cfg: SynthConfig) -> Cameras:
@@ -103,8 +108,15 @@ def synthesize(cfg: SynthConfig, progress=None) -> SynthCapture:
     names = list(full.region_names)
     eyes = submesh(full, np.isin(full.face_regions, [names.index("eye_l"), names.index("eye_r")]))
     strands = make_groom(cfg.groom, skin, seed=cfg.seed, count=cfg.count, **cfg.overrides)
-    t_groom = time.perf_counter() - t0
     target, width = REGION_FRAMING[cfg.groom]
+    if cfg.patch is not None:
+        centre, radius = np.asarray(cfg.patch[:3], np.float64), float(cfg.patch[3])
+        keep = np.linalg.norm(strands.roots - centre, axis=1) <= radius
+        if not keep.any():
+            raise ValueError(f"no {cfg.groom} strand is rooted within {radius} mm of {tuple(centre)}")
+        strands = strands[keep]
+        target, width = centre, 3.0 * radius
+    t_groom = time.perf_counter() - t0
     cams = camera_rig(target, width, cfg)
     if cfg.only_views is not None:
         cams = cams.subset(list(cfg.only_views))

@@ -48,6 +48,14 @@ class OrientationEvidence:
     mattes: list | None = None
     mesh_depths: list | None = None
 
+    @classmethod
+    def from_maps(cls, capture, maps, region: str | None, mesh_depths=None) -> OrientationEvidence:
+        """From a capture and its stage 0 maps ``[(angle (H, W), confidence (H, W)), ...]``
+        (one per view), with the views' mattes of ``region`` (None or "auto": no mattes,
+        confidence only) and optional mesh depth maps for the visibility test."""
+        mattes = [v.mattes.get(region) for v in capture.views] if region not in (None, "auto") else None
+        return cls(capture.cameras, [a for a, _ in maps], [c for _, c in maps], mattes, mesh_depths)
+
 
 @dataclass
 class ReorientConfig:
