@@ -39,7 +39,7 @@ from strandcap.stages.gaussians import evaluate_views, prepare_views, preset, tr
 from strandcap.stages.grounding import GroundingConfig  # noqa: E402
 from strandcap.stages.orientation import orientation_map  # noqa: E402
 from strandcap.stages.tracing import TracingConfig, footprint_mm_per_px  # noqa: E402
-from strandcap.synth.capture import SynthConfig, synthesize  # noqa: E402
+from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize  # noqa: E402
 from strandcap.synth.render import RenderConfig  # noqa: E402
 
 DOCS = Path(__file__).parent.parent / "docs" / "stage1"
@@ -63,7 +63,7 @@ CASES = {
             groom="beard",
             views=16,
             resolution=256,
-            patch=(0.0, -95.0, 28.0, 15.0),
+            patch=CHIN_PATCH,
             render=RenderConfig(spp=32),
         ),
         region="beard",

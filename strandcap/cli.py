@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -189,6 +190,13 @@ def synth(
     seed: Annotated[int, typer.Option(help="Groom and rig seed.")] = 0,
     spp: Annotated[int, typer.Option(help="Mitsuba samples per pixel.")] = 16,
     count: Annotated[int | None, typer.Option(help="Strand count (default: the style's).")] = None,
+    patch: Annotated[
+        str | None,
+        typer.Option(
+            help="'X Y Z R' (mm): keep the strands rooted within R of that head point and frame the "
+            "cameras on them; 'chin' for the beard demo's patch."
+        ),
+    ] = None,
     gaussians: Annotated[bool, typer.Option(help="Also write stage-I-like gaussians.ply.")] = True,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
 ):
@@ -197,14 +205,21 @@ def synth(
 
     def run():
         from strandcap.io import write_gaussians
-        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.gaussians import gaussians_from_strands
         from strandcap.synth.render import RenderConfig
 
         if out.exists() and not overwrite:
             raise StrandcapError(f"{out}: already exists (pass --overwrite to replace it)")
+        where = CHIN_PATCH if patch == "chin" else _parse_patch(patch) if patch is not None else None
         cfg = SynthConfig(
-            groom=region, views=views, resolution=res, seed=seed, count=count, render=RenderConfig(spp=spp)
+            groom=region,
+            views=views,
+            resolution=res,
+            seed=seed,
+            count=count,
+            patch=where,
+            render=RenderConfig(spp=spp),
         )
         try:
             with progress(total=views, desc=f"rendering {region}", unit="view") as bar:
@@ -508,10 +523,15 @@ def reconstruct(
 
 @app.command()
 def demo(
-    region: Annotated[str, typer.Option(help="eyebrow (default) or beard (a beard patch).")] = "eyebrow",
+    region: Annotated[
+        str, typer.Option(help="eyebrow (default: both brows) or beard (a patch of beard on the chin).")
+    ] = "eyebrow",
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
     views: Annotated[int, typer.Option(help="Synthetic cameras.")] = 16,
-    res: Annotated[int, typer.Option(help="Image size in pixels.")] = 512,
+    res: Annotated[
+        int | None,
+        typer.Option(help="Image size in pixels (default 512 for the eyebrow, 256 for the beard patch)."),
+    ] = None,
     iterations: Annotated[
         int, typer.Option(help="Stage I steps; stage I is most of the demo's time.")
     ] = 1500,
@@ -528,7 +548,7 @@ def demo(
         from strandcap.eval import format_table
         from strandcap.eval.metrics import Evaluation
         from strandcap.pipeline import reconstruct as run_reconstruct
-        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
 
         if region not in ("eyebrow", "beard"):
@@ -538,17 +558,22 @@ def demo(
         folder = out or Path(f"strandcap-demo-{region}")
         cap_dir = folder / "capture"
         t0 = time.perf_counter()
+        size = res or (256 if region == "beard" else 512)
+        if size < 16:
+            raise StrandcapError(f"--res {size}: expected at least 16 pixels")
         if not (cap_dir / "gt_strands.npz").exists():
-            count = 3000 if region == "beard" else None
+            # the beard demo is a patch of the full-density beard, seen closely (0.22 mm per
+            # pixel at 256 px); the whole beard at demo sizes gives pixels of 0.4-0.8 mm
             sc_cfg = SynthConfig(
                 groom=region,
                 views=views,
-                resolution=res,
+                resolution=size,
                 seed=seed,
-                count=count,
+                patch=CHIN_PATCH if region == "beard" else None,
                 render=RenderConfig(spp=spp),
             )
-            typer.echo(f"synthesizing a {views}-view {res}x{res} {region} capture into {cap_dir} ...")
+            what = "beard patch" if region == "beard" else region
+            typer.echo(f"synthesizing a {views}-view {size}x{size} {what} capture into {cap_dir} ...")
             try:
                 folder.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
@@ -603,6 +628,16 @@ def _capture_orientation_evidence(cap, folder: Path, region: str):
     maps = [load_orientations(p) for p in paths]
     log.info("stage II.0: directions from the %d orientation maps in %s", len(maps), folder)
     return OrientationEvidence.from_maps(cap, [(m.angle, m.confidence) for m in maps], region)
+
+
+def _parse_patch(text: str):
+    try:
+        v = [float(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        v = []
+    if len(v) != 4 or not all(math.isfinite(x) for x in v) or v[3] <= 0:
+        raise StrandcapError(f"--patch must be 'X Y Z R' in mm with R above 0 (or 'chin'), got {text!r}")
+    return tuple(v)
 
 
 def _parse_vector(text: str, what: str):

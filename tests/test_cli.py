@@ -70,11 +70,23 @@ def test_bad_input_is_one_sentence_without_traceback_and_no_output(tmp_path):
 
 
 def test_demo_rejects_bad_options_in_one_sentence_before_writing(tmp_path):
-    for args, words in ((("--spp", "0"), "--spp 0"), (("--region", "scalp"), "unknown demo region")):
+    for args, words in (
+        (("--spp", "0"), "--spp 0"),
+        (("--region", "scalp"), "unknown demo region"),
+        (("--res", "4"), "--res 4"),
+    ):
         r = run("demo", "--out", tmp_path / "d", *args)
         assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "d").exists()
+
+
+def test_synth_rejects_a_bad_patch_in_one_sentence_before_writing(tmp_path):
+    for text in ("0 -95 28", "0 -95 28 -1", "a b c d"):
+        r = run("synth", "--out", tmp_path / "c", "--region", "beard", "--patch", text)
+        assert r.returncode == 1 and "--patch must be 'X Y Z R'" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "c").exists()
 
 
 def test_validate_reports_ok_and_problems(tmp_path):

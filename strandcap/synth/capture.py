@@ -30,6 +30,10 @@ REGION_FRAMING = {
     "long_beard": ((0.0, -90.0, 20.0), 200.0),
 }
 
+#: A small patch of the full-density beard: the strands rooted within 15 mm of the chin's front
+#: (about 600), for ``SynthConfig.patch``; the beard demo and ``bench_stage1.py beard_patch``.
+CHIN_PATCH = (0.0, -95.0, 28.0, 15.0)
+
 
 @dataclass
 class SynthConfig:
