@@ -1,5 +1,7 @@
 """Stage II.2 tracing: crossings survive, duplicates collapse, the ablation loses crossings."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -137,3 +139,35 @@ def test_lateral_weighting_keeps_a_path_on_its_own_hair():
     assert np.abs(first.points[:, 1]).max() < 0.02
     assert np.abs(plain[[0]].points[:, 1]).max() > 0.04  # eq. 8's plain mean drifts between them
     assert lateral[lateral.arc_lengths() > 6.0].n_strands == 2
+
+
+def test_angular_weighting_keeps_a_path_on_its_hair_through_a_shallow_crossing():
+    # two hairs crossing at 16 deg, inside the 25 deg neighbour cone, equally opaque
+    a = line_points([-4, 0, 0], [1, 0, 0], 8.0, opacity=0.9)
+    b = line_points(
+        [-4 * np.cos(np.radians(16)), -4 * np.sin(np.radians(16)), 0],
+        [np.cos(np.radians(16)), np.sin(np.radians(16)), 0],
+        8.0,
+        opacity=0.9,
+    )
+    op = oriented(a, b)
+
+    def off_their_hair(s):
+        """Per strand, the largest distance of a vertex from the hair its root lies on."""
+        worst = []
+        for p in s:
+            d_a = np.abs(p[:, 1])
+            n = np.array([-np.sin(np.radians(16)), np.cos(np.radians(16)), 0.0])
+            d_b = np.abs(p @ n)
+            worst.append((d_a if d_a[0] < d_b[0] else d_b).max())
+        return np.array(worst)
+
+    # (suppression treats candidates within parallel_deg as the same hair: keep it below 16)
+    cfg = TraceConfig(radius_mm=0.3, bridge_mm=0.0, parallel_deg=10.0)
+    plain = trace(op, cfg)
+    angular = trace(op, dataclasses.replace(cfg, angular_sigma_deg=6.0))
+    long = angular[angular.arc_lengths() > 6.0]
+    assert long.n_strands == 2  # both hairs traced through the crossing
+    assert off_their_hair(long).max() < 0.03
+    # eq. 8's plain mean bends toward the other hair where they meet
+    assert off_their_hair(plain[plain.arc_lengths() > 3.0]).max() > 0.03

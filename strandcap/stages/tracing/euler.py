@@ -51,6 +51,9 @@ class TraceConfig:
             across the path as well as by opacity, so a path stays on its hair rather than
             drifting to the mean of hairs packed closer than tau_r (eyebrow hairs: median
             0.15 mm to the next). 0 gives eq. 8's plain opacity weights.
+        angular_sigma_deg: also weight neighbours by exp(-theta^2 / 2 sigma^2) of the angle
+            theta between their direction and the path's, so where two hairs cross at less
+            than tau_a the path keeps to the one it is on instead of their blend. 0: off.
     """
 
     step_mm: float = 0.3
@@ -65,24 +68,35 @@ class TraceConfig:
     opacity_weighting: bool = True
     bridge_mm: float = 10.0
     lateral_sigma_mm: float = 0.0
+    angular_sigma_deg: float = 0.0
 
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
+#: Angular weighting (``angular_sigma_deg``) 6 deg everywhere: on the stage-I-like grooms
+#: (bench_tracing) it raised the eyebrow's SC from 0.660 / 0.767 / 0.925 to 0.708 / 0.806 / 0.942,
+#: the dense beard's from 0.866 / 0.967 / 0.970 to 0.877 / 0.970 / 0.973 and the eyelash's from
+#: 0.925 to 0.929 at 0.1 mm; where a path lost its hair, it had most often gone on along a hair
+#: crossing it at 10-30 deg, inside tau_a (benchmarks/README.md).
 TRACE_PRESETS = {
     # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder
-    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05),
-    "beard": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05),
-    "mustache": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05),
-    "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05),
+    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "beard": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "mustache": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "eyelash": TraceConfig(
-        step_mm=0.1, radius_mm=0.12, cylinder_mm=0.06, min_crossing_mm=0.5, min_strand_mm=0.4
+        step_mm=0.1,
+        radius_mm=0.12,
+        cylinder_mm=0.06,
+        min_crossing_mm=0.5,
+        min_strand_mm=0.4,
+        angular_sigma_deg=6.0,
     ),
 }
 
 
 # Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, keys,
 # col_start, origin, cell, dims) (a sparse PointGrid) and the parameters as P = (step, radius, cos_a,
-# weighted, r_c, cos_sim, min_len, crossing_aware, lateral), so every helper shares one
+# weighted, r_c, cos_sim, min_len, crossing_aware, lateral, 1 / angular sigma^2), so every helper shares one
 # signature.
 
 
@@ -92,7 +106,7 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
     ``any_point``) within tau_r of q whose direction is within tau_a of v (eq. 8); count 0 if
     there are none."""
     pts, dirs, alpha, order, start, keys, col_start, origin, cell, dims = F
-    radius, cos_a, weighted, lateral = P[1], P[2], P[3], P[8]
+    radius, cos_a, weighted, lateral, inv_a2 = P[1], P[2], P[3], P[8], P[9]
     r2 = radius * radius
     inv_2s2 = 0.5 / (lateral * lateral) if lateral > 0 else 0.0
     sw = mx = my = mz = dx = dy = dz = 0.0
@@ -119,6 +133,8 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
                 if inv_2s2 > 0:  # favour the hair the path is on over its neighbours
                     along = ex * vx + ey * vy + ez * vz
                     w *= np.exp(-(ex * ex + ey * ey + ez * ez - along * along) * inv_2s2)
+                if inv_a2 > 0:  # favour the hair's own direction over a hair crossing it
+                    w *= np.exp(-(1.0 - cs) * inv_a2)  # 1 - cos t = t^2 / 2 + O(t^4)
                 sw += w
                 mx += w * pts[k, 0]
                 my += w * pts[k, 1]
@@ -296,6 +312,7 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
         float(cfg.min_crossing_mm),
         bool(cfg.crossing_aware),
         float(cfg.lateral_sigma_mm),
+        1.0 / np.radians(cfg.angular_sigma_deg) ** 2 if cfg.angular_sigma_deg > 0 else 0.0,
     )
     bridge_steps = int(np.floor(cfg.bridge_mm / cfg.step_mm + 1e-9)) if cfg.bridge_mm > 0 else 0
     out, offsets = _trace_all(
