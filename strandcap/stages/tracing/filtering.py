@@ -70,13 +70,19 @@ class MeanShiftConfig:
 #: Region presets. Measured on the synthetic grooms (bench_tracing): sigma_p 0.1 mm pulls
 #: eyebrow hairs (median 0.15 mm apart) together: eyebrow SC at 0.2 mm / 20 deg 0.65 with
 #: 0.1 mm, 0.73 with 0.03, 0.75 with 0.02 (0.02 also gives the strand count nearest the
-#: truth); eyelashes score best with 0.03 mm, beards with 0.05 mm.
+#: truth); eyelashes score best with 0.03 mm, beards with 0.05 mm. The angular bandwidth is 8
+#: deg for brows and beards: CT2Hair's 30 deg blends hairs that cross at 10-30 deg, the
+#: crossings where traced paths swap hairs; with 8 deg (and the tracer's angular weighting) SC
+#: rose from 0.708 / 0.806 / 0.942 to 0.718 / 0.812 / 0.948 on the stage-I-like eyebrow (F1 fell
+#: by 0.004-0.006 at the two fine thresholds) and from 0.877 / 0.970 / 0.973 to 0.898 / 0.976 /
+#: 0.978 on the dense beard; on real stage I output it changed SC by -0.001 (eyebrow demo) and
+#: +0.003 (beard patch). Eyelashes lost 0.004 with it and keep 30 deg.
 MEAN_SHIFT_PRESETS = {
-    "eyebrow": MeanShiftConfig(sigma_p_mm=0.02),
+    "eyebrow": MeanShiftConfig(sigma_p_mm=0.02, sigma_d_deg=8.0),
     "eyelash": MeanShiftConfig(sigma_p_mm=0.03),
-    "beard": MeanShiftConfig(sigma_p_mm=0.05),
-    "mustache": MeanShiftConfig(sigma_p_mm=0.05),
-    "stubble": MeanShiftConfig(sigma_p_mm=0.05),
+    "beard": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
+    "mustache": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
+    "stubble": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
 }
 
 
