@@ -190,14 +190,16 @@ def trace_and_ground(
     query=None,
     depth_maps=None,
     on_step=None,
+    region: str | None = None,
 ):
     """Stages II and III as ``reconstruct`` runs them: trace ``g`` (with step II.0's
     directions from the stage 0 ``maps``, ``[(angle, confidence), ...]`` per view, when
     ``tracing.reorient`` is enabled), ground on the capture's mesh, then smooth (step II.4).
 
     ``tracing`` is used as given (see :func:`stage_two_tracing` for a run's adaptation);
-    ``depth_maps`` (per view, mm) are computed when None. ``on_step(name, seconds, summary)``
-    after every step. Returns the grounded Strands (mm).
+    ``depth_maps`` (per view, mm) are computed when None; step II.0 reads the mattes of
+    ``region`` (default ``tracing.region``). ``on_step(name, seconds, summary)`` after every
+    step. Returns the grounded Strands (mm).
     """
     from strandcap.geometry import MeshQuery
     from strandcap.stages.grounding import ground
@@ -209,7 +211,7 @@ def trace_and_ground(
     if tracing.reorient.enabled:
         if depth_maps is None:
             depth_maps = [q.depth_map(capture.cameras, i) for i in range(len(capture.views))]
-        evidence = OrientationEvidence.from_maps(capture, maps, tracing.region, depth_maps)
+        evidence = OrientationEvidence.from_maps(capture, maps, region or tracing.region, depth_maps)
     s = trace_gaussians(g, capture.mesh, tracing, q, on_step=on_step, evidence=evidence)
     t = time.perf_counter()
     s = ground(s, capture.mesh, capture.gravity, grounding, q)
@@ -345,7 +347,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
                 if progress:
                     progress("strands", (name, what))
 
-            s = trace_and_ground(g, cap, ori, cfg.tracing, cfg.grounding, q, depth, on_step)
+            s = trace_and_ground(g, cap, ori, cfg.tracing, cfg.grounding, q, depth, on_step, cfg.region)
             if s.n_strands == 0:
                 raise StrandcapError(
                     f"{capture_path}: no strands could be traced from the {cfg.region} Gaussians"
