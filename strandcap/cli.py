@@ -630,21 +630,23 @@ def _capture_orientation_evidence(cap, folder: Path, region: str):
     return OrientationEvidence.from_maps(cap, [(m.angle, m.confidence) for m in maps], region)
 
 
-def _parse_patch(text: str):
+def _numbers(text: str) -> list[float]:
+    """The numbers of ``"1, 2 3"``-style text; empty if any part is not a number."""
     try:
-        v = [float(x) for x in text.replace(",", " ").split()]
+        return [float(x) for x in text.replace(",", " ").split()]
     except ValueError:
-        v = []
+        return []
+
+
+def _parse_patch(text: str):
+    v = _numbers(text)
     if len(v) != 4 or not all(math.isfinite(x) for x in v) or v[3] <= 0:
         raise StrandcapError(f"--patch must be 'X Y Z R' in mm with R above 0 (or 'chin'), got {text!r}")
     return tuple(v)
 
 
 def _parse_vector(text: str, what: str):
-    try:
-        v = [float(x) for x in text.replace(",", " ").split()]
-    except ValueError:
-        v = []
+    v = _numbers(text)
     if len(v) != 3 or not all(map(lambda x: x == x and abs(x) != float("inf"), v)) or not any(v):
         raise StrandcapError(f"{what} must be three numbers like 0,-1,0, got {text!r}")
     return tuple(v)

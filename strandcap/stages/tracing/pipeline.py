@@ -109,8 +109,9 @@ class TracingConfig:
 
     def problems(self) -> list[str]:
         """What is wrong with the values in force, one sentence each (empty when all is well):
-        every number must be finite and at least 0, and the sizes in :data:`POSITIVE_FIELDS`
-        above 0. Checked before a run starts, so a bad ``--set`` fails before stage I."""
+        every number must be finite and at least 0, the sizes in :data:`POSITIVE_FIELDS` above
+        0 and the shares in :data:`FRACTION_FIELDS` at most 1. Checked before a run starts, so a
+        bad ``--set`` fails before stage I."""
         return value_problems(self.with_presets(), "tracing.", POSITIVE_FIELDS, FRACTION_FIELDS)
 
     def with_presets(self) -> TracingConfig:
