@@ -1,7 +1,7 @@
 """Stage I (issue 5): depth-gated Gaussian optimisation on synthetic captures, with and without
 the gate (same seed, same iterations), then stages II+III on its output.
 
-    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|beard|beard_patch ...] [--subsurface]
+    .venv/bin/python benchmarks/bench_stage1.py [eyebrow|brow_patch|beard|beard_patch ...] [--subsurface]
 
 Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
 whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
@@ -39,7 +39,7 @@ from strandcap.stages.gaussians import evaluate_views, prepare_views, preset, tr
 from strandcap.stages.grounding import GroundingConfig  # noqa: E402
 from strandcap.stages.orientation import orientation_map  # noqa: E402
 from strandcap.stages.tracing import TracingConfig, footprint_mm_per_px  # noqa: E402
-from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize  # noqa: E402
+from strandcap.synth.capture import BROW_PATCH, CHIN_PATCH, SynthConfig, synthesize  # noqa: E402
 from strandcap.synth.render import RenderConfig  # noqa: E402
 
 DOCS = Path(__file__).parent.parent / "docs" / "stage1"
@@ -52,6 +52,15 @@ CASES = {
     "beard": dict(
         synth=SynthConfig(groom="beard", views=16, resolution=256, count=3000, render=RenderConfig(spp=32)),
         region="beard",
+        iterations=1500,
+    ),
+    # the eyebrow demo's capture: the middle of the left brow (~520 strands) at 512 px, 0.11 mm
+    # per pixel, where "eyebrow" above sees both brows at 0.6 mm per pixel
+    "brow_patch": dict(
+        synth=SynthConfig(
+            groom="eyebrow", views=16, resolution=512, patch=BROW_PATCH, render=RenderConfig(spp=32)
+        ),
+        region="eyebrow",
         iterations=1500,
     ),
     # a small patch of the full-density beard on the chin (~600 strands rooted within 15 mm),

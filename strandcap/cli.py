@@ -194,7 +194,8 @@ def synth(
         str | None,
         typer.Option(
             help="'X Y Z R' (mm): keep the strands rooted within R of that head point and frame the "
-            "cameras on them; 'chin' for the beard demo's patch."
+            "cameras on them; 'brow' or 'chin' for the demos' patches; 'none' (default) for the "
+            "whole region."
         ),
     ] = None,
     gaussians: Annotated[bool, typer.Option(help="Also write stage-I-like gaussians.ply.")] = True,
@@ -205,13 +206,13 @@ def synth(
 
     def run():
         from strandcap.io import write_gaussians
-        from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.gaussians import gaussians_from_strands
         from strandcap.synth.render import RenderConfig
 
         if out.exists() and not overwrite:
             raise StrandcapError(f"{out}: already exists (pass --overwrite to replace it)")
-        where = CHIN_PATCH if patch == "chin" else _parse_patch(patch) if patch is not None else None
+        where = _parse_patch(patch) if patch is not None else None
         cfg = SynthConfig(
             groom=region,
             views=views,
@@ -524,8 +525,16 @@ def reconstruct(
 @app.command()
 def demo(
     region: Annotated[
-        str, typer.Option(help="eyebrow (default: both brows) or beard (a patch of beard on the chin).")
+        str, typer.Option(help="eyebrow (a patch of the left brow) or beard (a patch on the chin).")
     ] = "eyebrow",
+    patch: Annotated[
+        str | None,
+        typer.Option(
+            help="What the cameras frame: 'X Y Z R' (mm, the strands rooted within R of that head "
+            "point), 'brow' or 'chin', or 'none' for the whole region (both brows or the whole "
+            "beard; coarser pixels). Default: 'brow' for the eyebrow, 'chin' for the beard."
+        ),
+    ] = None,
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
     views: Annotated[int, typer.Option(help="Synthetic cameras.")] = 16,
     res: Annotated[
@@ -548,11 +557,12 @@ def demo(
         from strandcap.eval import format_table
         from strandcap.eval.metrics import Evaluation
         from strandcap.pipeline import reconstruct as run_reconstruct
-        from strandcap.synth.capture import CHIN_PATCH, SynthConfig, synthesize, write_synth_capture
+        from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
 
         if region not in ("eyebrow", "beard"):
             raise StrandcapError(f"unknown demo region {region!r}; use eyebrow or beard")
+        where = _parse_patch(patch if patch is not None else ("chin" if region == "beard" else "brow"))
         if spp < 1:
             raise StrandcapError(f"--spp {spp}: expected at least 1 sample per pixel")
         folder = out or Path(f"strandcap-demo-{region}")
@@ -561,23 +571,36 @@ def demo(
         size = res or (256 if region == "beard" else 512)
         if size < 16:
             raise StrandcapError(f"--res {size}: expected at least 16 pixels")
+        # a rerun reuses the capture (and resumes the run) only when it was made this way
+        made_as = {"region": region, "views": views, "res": size, "seed": seed, "spp": spp}
+        made_as["patch"] = list(where) if where is not None else None
+        record = folder / "demo_capture.json"
+        if record.exists() and json.loads(record.read_text()) != made_as:
+            raise StrandcapError(
+                f"{folder}: holds a demo made with other options ({record.name}); "
+                "pass another --out or remove the folder"
+            )
         if not (cap_dir / "gt_strands.npz").exists():
-            # the beard demo is a patch of the full-density beard, seen closely (0.22 mm per
-            # pixel at 256 px); the whole beard at demo sizes gives pixels of 0.4-0.8 mm
+            # the demos are patches of full-density grooms seen closely (brow 0.11 mm per pixel
+            # at 512 px, chin 0.22 mm at 256 px): whole regions at demo image sizes give pixels
+            # of 0.3-0.8 mm, which hold several hairs each
             sc_cfg = SynthConfig(
                 groom=region,
                 views=views,
                 resolution=size,
                 seed=seed,
-                patch=CHIN_PATCH if region == "beard" else None,
+                patch=where,
                 render=RenderConfig(spp=spp),
             )
-            what = "beard patch" if region == "beard" else region
+            what = f"{region} patch" if where is not None else f"whole-{region}"
             typer.echo(f"synthesizing a {views}-view {size}x{size} {what} capture into {cap_dir} ...")
             try:
                 folder.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise StrandcapError(f"{folder}: cannot create it ({exc.strerror or exc})") from None
+            from strandcap.io.atomic import write_text_atomic
+
+            write_text_atomic(record, json.dumps(made_as, indent=1))
             write_synth_capture(synthesize(sc_cfg), cap_dir, overwrite=True)
         cfg = _reconstruct_config(region, iterations, True, "auto", seed)
         cb, close = _stage_progress(cfg.gaussians.iterations)
@@ -639,9 +662,21 @@ def _numbers(text: str) -> list[float]:
 
 
 def _parse_patch(text: str):
+    """``(x, y, z, radius)`` mm from ``'X Y Z R'`` or a name of ``NAMED_PATCHES``; None for
+    ``'none'`` (the whole region)."""
+    from strandcap.synth.capture import NAMED_PATCHES
+
+    key = text.strip().lower()
+    if key == "none":
+        return None
+    if key in NAMED_PATCHES:
+        return NAMED_PATCHES[key]
     v = _numbers(text)
     if len(v) != 4 or not all(math.isfinite(x) for x in v) or v[3] <= 0:
-        raise StrandcapError(f"--patch must be 'X Y Z R' in mm with R above 0 (or 'chin'), got {text!r}")
+        names = ", ".join(f"'{n}'" for n in NAMED_PATCHES)
+        raise StrandcapError(
+            f"--patch must be 'X Y Z R' in mm with R above 0, {names} or 'none', got {text!r}"
+        )
     return tuple(v)
 
 

@@ -1,5 +1,6 @@
 """The strandcap command: subcommands, help, and clean failures on bad input."""
 
+import json
 import subprocess
 import sys
 
@@ -74,6 +75,7 @@ def test_demo_rejects_bad_options_in_one_sentence_before_writing(tmp_path):
         (("--spp", "0"), "--spp 0"),
         (("--region", "scalp"), "unknown demo region"),
         (("--res", "4"), "--res 4"),
+        (("--patch", "1 2 3"), "--patch must be 'X Y Z R'"),
     ):
         r = run("demo", "--out", tmp_path / "d", *args)
         assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr
@@ -87,6 +89,25 @@ def test_synth_rejects_a_bad_patch_in_one_sentence_before_writing(tmp_path):
         assert r.returncode == 1 and "--patch must be 'X Y Z R'" in r.stderr, r.stderr
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "c").exists()
+
+
+def test_patches_are_named_or_given_by_centre_and_radius():
+    from strandcap.cli import _parse_patch
+    from strandcap.synth.capture import BROW_PATCH, CHIN_PATCH
+
+    assert _parse_patch("brow") == BROW_PATCH and _parse_patch(" Chin ") == CHIN_PATCH
+    assert _parse_patch("none") is None
+    assert _parse_patch("1, 2, 3 4") == (1.0, 2.0, 3.0, 4.0)
+
+
+def test_demo_refuses_a_folder_made_with_other_options(tmp_path):
+    folder = tmp_path / "d"
+    folder.mkdir()
+    made = {"region": "eyebrow", "views": 16, "res": 512, "seed": 0, "spp": 32, "patch": None}
+    (folder / "demo_capture.json").write_text(json.dumps(made))
+    r = run("demo", "--out", folder)
+    assert r.returncode == 1 and "made with other options" in r.stderr and "Traceback" not in r.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["demo_capture.json"]
 
 
 def test_validate_reports_ok_and_problems(tmp_path):

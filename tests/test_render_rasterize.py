@@ -98,10 +98,11 @@ def test_tile_culling_changes_nothing():
     torch.testing.assert_close(a.alpha, b.alpha)
 
 
-def test_a_single_gaussian_has_its_closed_form_footprint():
+@pytest.mark.parametrize("blur", [0.3, 0.1])
+def test_a_single_gaussian_has_its_closed_form_footprint(blur):
     means = torch.tensor([[0.0, 0.0, 50.0]], dtype=torch.float64)
     quats = torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
-    s = 2.0  # mm -> sigma = 50 * 2 / 50 = 2 px (plus the 0.3 px^2 low-pass)
+    s = 2.0  # mm -> sigma = 50 * 2 / 50 = 2 px (plus the blur px^2 low-pass)
     out = rasterize(
         means,
         quats,
@@ -112,9 +113,10 @@ def test_a_single_gaussian_has_its_closed_form_footprint():
         K,
         W,
         H,
+        blur=blur,
     )
     y, x = np.mgrid[0:H, 0:W] + 0.5
-    var = 4.0 + 0.3
+    var = 4.0 + blur
     want = 0.5 * np.exp(-0.5 * ((x - W / 2) ** 2 + (y - H / 2) ** 2) / var)
     want[want < 1 / 255] = 0
     np.testing.assert_allclose(out.alpha.detach().numpy(), want, atol=1e-12)

@@ -452,17 +452,20 @@ def rasterize(
     tile_cull: bool = True,
     backend: str = "auto",
     tile: int = 16,
+    blur: float = 0.3,
 ) -> Render:
     """Render one view of Gaussians with depth gating; differentiable in every tensor input.
 
     ``gate=False`` (or no ``mesh_depth``) is plain 3DGS compositing, the paper's DGR ablation.
+    ``blur``: px^2 added to every projected covariance (3DGS: 0.3; Mip-Splatting's 2D filter,
+    about a pixel's box filter: 0.1).
     ``backend``: "numba" (fast CPU), "torch" (reference, CPU/CUDA) or "auto" (numba on CPU).
     """
     if backend == "auto":
         backend = "numba" if means.device.type == "cpu" else "torch"
     if backend not in ("numba", "torch"):
         raise ValueError(f"unknown rasterizer backend {backend!r}; use auto, numba or torch")
-    proj = project(means, quats, log_scales, viewmat, K, width, height)
+    proj = project(means, quats, log_scales, viewmat, K, width, height, blur=blur)
     md = None
     if gate and mesh_depth is not None:
         md = torch.as_tensor(mesh_depth, device=means.device, dtype=means.dtype)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 #: leaves nothing to optimise).
 POSITIVE_FIELDS = frozenset(
     {
+        "blur_px2",
         "iterations",
         "init.count",
         "init.candidates_factor",
@@ -145,6 +146,11 @@ class GaussianStageConfig:
         iterations: optimisation steps (one view each).
         gate: the paper's depth gate; False is the DGR ablation (plain 3DGS compositing).
         gate_eps_mm: tolerance of the gate (paper: 3 mm).
+        blur_px2: screen-space low-pass added to every projected covariance, px^2. 3DGS
+            uses 0.3; 0.1 is Mip-Splatting's 2D filter, close to a pixel's box filter
+            (variance 1/12), which is how the mattes integrate sub-pixel hairs. On the eyebrow
+            demo 0.3 / 0.1 / 0.05 gave held-out IoU 0.820 / 0.887 / 0.875 and F1 / SC at
+            0.5 mm 0.976 / 0.873, 0.981 / 0.932, 0.976 / 0.931 (benchmarks/README.md).
         holdout_every: every n-th view is held out for evaluation (0 = none).
         checkpoint_every: save a resumable checkpoint this often (iterations).
         seed: initialisation and view-order seed.
@@ -156,6 +162,7 @@ class GaussianStageConfig:
     iterations: int = 3000
     gate: bool = True
     gate_eps_mm: float = 3.0
+    blur_px2: float = 0.1
     holdout_every: int = 8
     checkpoint_every: int = 500
     seed: int = 0

@@ -112,6 +112,7 @@ def render_view(params: dict, view: ViewTensors, cfg: GaussianStageConfig, gate:
         mesh_depth=view.mesh_depth if gate else None,
         eps=cfg.gate_eps_mm,
         gate=gate,
+        blur=cfg.blur_px2,
     )
 
 
