@@ -149,8 +149,8 @@ class GaussianStageConfig:
         blur_px2: screen-space low-pass added to every projected covariance, px^2. 3DGS
             uses 0.3; 0.1 is Mip-Splatting's 2D filter, close to a pixel's box filter
             (variance 1/12), which is how the mattes integrate sub-pixel hairs. On the eyebrow
-            demo 0.3 / 0.1 / 0.05 gave held-out IoU 0.820 / 0.887 / 0.875 and F1 / SC at
-            0.5 mm 0.976 / 0.873, 0.981 / 0.932, 0.976 / 0.931 (benchmarks/README.md).
+            demo 0.3 / 0.15 / 0.1 / 0.05 gave held-out IoU 0.820 / 0.875 / 0.887 / 0.875 and
+            SC at 0.5 mm 0.873 / 0.914 / 0.932 / 0.931 (benchmarks/README.md).
         holdout_every: every n-th view is held out for evaluation (0 = none).
         checkpoint_every: save a resumable checkpoint this often (iterations).
         seed: initialisation and view-order seed.
