@@ -556,6 +556,7 @@ def demo(
     def run():
         from strandcap.eval import format_table
         from strandcap.eval.metrics import Evaluation
+        from strandcap.io.atomic import write_text_atomic
         from strandcap.pipeline import reconstruct as run_reconstruct
         from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
@@ -575,12 +576,16 @@ def demo(
         made_as = {"region": region, "views": views, "res": size, "seed": seed, "spp": spp}
         made_as["patch"] = list(where) if where is not None else None
         record = folder / "demo_capture.json"
-        if record.exists() and json.loads(record.read_text()) != made_as:
+        have_capture = (cap_dir / "gt_strands.npz").exists()
+        # the record is written before the capture: a capture without one is an older demo's
+        if (record.exists() and json.loads(record.read_text()) != made_as) or (
+            have_capture and not record.exists()
+        ):
             raise StrandcapError(
-                f"{folder}: holds a demo made with other options ({record.name}); "
+                f"{folder}: holds a demo made with other options (or by an older strandcap); "
                 "pass another --out or remove the folder"
             )
-        if not (cap_dir / "gt_strands.npz").exists():
+        if not have_capture:
             # the demos are patches of full-density grooms seen closely (brow 0.11 mm per pixel
             # at 512 px, chin 0.22 mm at 256 px): whole regions at demo image sizes give pixels
             # of 0.3-0.8 mm, which hold several hairs each
@@ -598,8 +603,6 @@ def demo(
                 folder.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise StrandcapError(f"{folder}: cannot create it ({exc.strerror or exc})") from None
-            from strandcap.io.atomic import write_text_atomic
-
             write_text_atomic(record, json.dumps(made_as, indent=1))
             write_synth_capture(synthesize(sc_cfg), cap_dir, overwrite=True)
         cfg = _reconstruct_config(region, iterations, True, "auto", seed)

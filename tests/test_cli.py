@@ -108,6 +108,12 @@ def test_demo_refuses_a_folder_made_with_other_options(tmp_path):
     r = run("demo", "--out", folder)
     assert r.returncode == 1 and "made with other options" in r.stderr and "Traceback" not in r.stderr
     assert sorted(p.name for p in folder.iterdir()) == ["demo_capture.json"]
+    older = tmp_path / "older"  # a capture from before the record existed
+    (older / "capture").mkdir(parents=True)
+    (older / "capture" / "gt_strands.npz").write_bytes(b"")
+    r = run("demo", "--out", older)
+    assert r.returncode == 1 and "older strandcap" in r.stderr and "Traceback" not in r.stderr
+    assert not (older / "run").exists() and not (older / "demo_capture.json").exists()
 
 
 def test_validate_reports_ok_and_problems(tmp_path):
