@@ -54,11 +54,11 @@ CASES = {
         region="beard",
         iterations=1500,
     ),
-    # the eyebrow demo's capture: the middle of the left brow (~520 strands) at 512 px, 0.11 mm
+    # the eyebrow demo's capture: the middle of the left brow (~520 strands), 20 views at 512 px, 0.11 mm
     # per pixel, where "eyebrow" above sees both brows at 0.6 mm per pixel
     "brow_patch": dict(
         synth=SynthConfig(
-            groom="eyebrow", views=16, resolution=512, patch=BROW_PATCH, render=RenderConfig(spp=32)
+            groom="eyebrow", views=20, resolution=512, patch=BROW_PATCH, render=RenderConfig(spp=32)
         ),
         region="eyebrow",
         iterations=1500,
@@ -70,7 +70,7 @@ CASES = {
     "beard_patch": dict(
         synth=SynthConfig(
             groom="beard",
-            views=16,
+            views=20,
             resolution=256,
             patch=CHIN_PATCH,
             render=RenderConfig(spp=32),

@@ -38,7 +38,7 @@ from strandcap.stages.tracing import (  # noqa: E402
     smooth_after_grounding,
     trace_gaussians,
 )
-from strandcap.synth.gaussians import gaussians_from_strands  # noqa: E402
+from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands  # noqa: E402
 from strandcap.synth.grooms import STYLES, make_groom  # noqa: E402
 from strandcap.synth.head import load_head  # noqa: E402
 
@@ -49,6 +49,8 @@ PAPER = {
 }
 ROOT_GOAL = {"eyebrow": 0.98, "eyelash": 0.98, "beard": 0.95, "mustache": 0.95}
 GRAVITY = (0.0, -1.0, 0.0)
+#: faint, badly oriented Gaussians per true needle in the ablations' "+ unreliable" arms
+UNRELIABLE_FRACTION = 0.5
 
 
 def fmt_scores(ev) -> str:
@@ -194,10 +196,14 @@ def ablations(skin, q):
                 }
             )
     # stage II ablations on the dense beard (crossings) and the eyebrow (SC)
-    for groom in ("beard", "eyebrow"):
+    # "+ unreliable": the generator with the paper's faint, badly oriented Gaussians added
+    # (StageILikeConfig.unreliable_fraction), the population opacity weighting is meant for
+    cases = [(groom, unreliable) for unreliable in (False, True) for groom in ("beard", "eyebrow")]
+    for groom, unreliable in cases:
         hair = STYLES[groom].hair_type
         gt = make_groom(groom, skin, seed=0)
-        g = gaussians_from_strands(gt, skin, seed=0)
+        noise = StageILikeConfig(unreliable_fraction=UNRELIABLE_FRACTION) if unreliable else None
+        g = gaussians_from_strands(gt, skin, noise, seed=0)
         preset = TRACE_PRESETS[hair]
         variants = {
             "full method": TracingConfig(region=hair),
@@ -210,21 +216,23 @@ def ablations(skin, q):
                 trace=replace(preset, opacity_weighting=False),
             ),
         }
+        if unreliable:
+            del variants["no crossing-aware suppression"]
         for name, tcfg in variants.items():
             s, steps = pipeline(g, skin, q, hair, tracing=tcfg)
             ev = evaluate(s, gt, region=hair)
             rows.append(
                 {
-                    "benchmark": f"{groom}: {name} ({s.n_strands} strands)",
+                    "benchmark": f"{groom}{' + unreliable' * unreliable}: {name} ({s.n_strands} strands)",
                     "value": "recall "
                     + " / ".join(f"{x.recall:.3f}" for x in ev.scores)
                     + f"; F1, SC {fmt_scores(ev)}",
                     "evaluation": ev.to_dict(),
                 }
             )
-            if groom == "beard" and name == "full method":
+            if groom == "beard" and name == "full method" and not unreliable:
                 traced_beard = (s, gt)
-            if groom == "eyebrow" and name == "full method":
+            if groom == "eyebrow" and name == "full method" and not unreliable:
                 traced_brow = (s, gt)
     # stage III ablations: gravity for beards, projection for eyebrows near the glabella
     s, gt = traced_beard

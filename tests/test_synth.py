@@ -120,6 +120,26 @@ def test_stage_one_like_gaussians(skin):
     assert np.all(MeshQuery(skin).closest(g.means[sub]).signed_distance < 0)
 
 
+def test_stage_one_like_unreliable_gaussians(skin):
+    """The opt-in faint, badly oriented population: its count, opacity range and axis error."""
+    from scipy.spatial import cKDTree
+
+    from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands
+
+    s = make_groom("eyebrow", skin, seed=0, count=300)
+    assert not np.any(gaussians_from_strands(s, skin, seed=0).labels == 4)  # off by default
+    cfg = StageILikeConfig(unreliable_fraction=0.5, unreliable_opacity=(0.05, 0.3))
+    g = gaussians_from_strands(s, skin, cfg, seed=0)
+    true, bad = g.labels == 0, g.labels == 4
+    assert bad.sum() == int(0.5 * true.sum())
+    assert g.opacities[bad].min() >= 0.05 - 1e-6 and g.opacities[bad].max() <= 0.3 + 1e-6
+    t = s.tangents()
+    dist, nn = cKDTree(s.points).query(g.means)
+    err = np.degrees(np.arccos(np.clip(np.abs(np.sum(g.principal_axes() * t[nn], 1)), 0, 1)))
+    assert np.median(dist[bad]) < 0.1  # on the hairs
+    assert np.median(err[bad]) > 3 * np.median(err[true])
+
+
 def test_mitsuba_camera_matches_opencv_projection():
     pytest.importorskip("mitsuba")
     import mitsuba as mi

@@ -35,6 +35,14 @@ class StageILikeConfig:
         duplicate_offset_mm: offset of duplicates across the strand.
         subsurface_fraction, floater_fraction: outliers under the skin / in the air, as a
             fraction of the needle count.
+        unreliable_fraction: extra faint Gaussians on the hairs with badly wrong axes, as a
+            fraction of the needle count: the paper's "unreliable directions caused by
+            ill-conditioned anisotropy" (appendix "Stage II: Tracing"), the population its
+            opacity weighting is for. 0 (the default) leaves it out: strandcap's own stage I on
+            the synthetic captures shows the relation only at 3DGS's 0.3 px^2 low-pass
+            (benchmarks/bench_stage1_noise.py).
+        unreliable_opacity: (min, max) opacity of those.
+        unreliable_direction_deg: std of their axis error.
         shell_bias: 0..1; drop needles deep inside the hair volume with this probability
             scaled by their depth rank (0 = no bias).
     """
@@ -52,6 +60,9 @@ class StageILikeConfig:
     subsurface_fraction: float = 0.03
     floater_fraction: float = 0.02
     shell_bias: float = 0.0
+    unreliable_fraction: float = 0.0
+    unreliable_opacity: tuple[float, float] = (0.05, 0.3)
+    unreliable_direction_deg: float = 30.0
 
 
 def gaussians_from_strands(
@@ -59,7 +70,8 @@ def gaussians_from_strands(
 ) -> GaussianSet:
     """Needle Gaussians along ``strands`` (mm) with stage-I-like defects.
 
-    ``labels`` mark each Gaussian: 0 true needle, 1 duplicate, 2 sub-surface, 3 floater.
+    ``labels`` mark each Gaussian: 0 true needle, 1 duplicate, 2 sub-surface, 3 floater,
+    4 unreliable (``unreliable_fraction``).
     """
     cfg = config or StageILikeConfig()
     rng = np.random.default_rng(seed)
@@ -112,6 +124,20 @@ def gaussians_from_strands(
                 radius[idx],
                 rng.uniform(0.05, 0.25, k),
                 np.ones(k, np.int32),
+            )
+        )
+    # unreliable: on the hair, faint, with a badly conditioned axis
+    k = int(cfg.unreliable_fraction * n)
+    if k:
+        idx = rng.choice(n, k, replace=k > n)
+        parts.append(
+            (
+                centres[idx] + rng.normal(0, cfg.position_noise_mm, (k, 3)),
+                _perturb(axis[idx], np.radians(cfg.unreliable_direction_deg), rng),
+                length[idx],
+                radius[idx],
+                rng.uniform(*cfg.unreliable_opacity, k),
+                np.full(k, 4, np.int32),
             )
         )
     lo, hi = s.points.min(0) - 3.0, s.points.max(0) + 3.0
