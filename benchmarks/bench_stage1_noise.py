@@ -35,13 +35,7 @@ NEAR_MM = 0.1
 def quality_by_opacity(g, gt) -> list[dict]:
     """Per opacity band: count, share near a GT hair, median / p90 axis error (deg) of those."""
     s = gt.resample(spacing=0.02)
-    last = np.zeros(s.n_points, bool)
-    last[s.offsets[1:] - 1] = True
-    tangent = np.zeros_like(s.points, dtype=np.float64)
-    a = np.flatnonzero(~last)
-    tangent[a] = s.points[a + 1] - s.points[a]
-    tangent[last] = tangent[np.flatnonzero(last) - 1]
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    tangent = s.tangents()
     dist, idx = cKDTree(s.points).query(g.means, k=1)
     cos = np.abs(np.sum(g.principal_axes() * tangent[idx], axis=1))
     err = np.degrees(np.arccos(np.clip(cos, 0, 1)))

@@ -536,13 +536,7 @@ def demo(
         ),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
-    views: Annotated[
-        int,
-        typer.Option(
-            help="Synthetic cameras (the paper uses 20; with 16 the eyebrow demo's held-out IoU "
-            "was 0.887 against 0.907)."
-        ),
-    ] = 20,
+    views: Annotated[int, typer.Option(help="Synthetic cameras (the paper uses 20).")] = 20,
     res: Annotated[
         int | None,
         typer.Option(help="Image size in pixels (default 512 for the eyebrow, 256 for the beard patch)."),
