@@ -199,6 +199,7 @@ def ablations(skin, q):
     # "+ unreliable": the generator with the paper's faint, badly oriented Gaussians added
     # (StageILikeConfig.unreliable_fraction), the population opacity weighting is meant for
     cases = [(groom, unreliable) for unreliable in (False, True) for groom in ("beard", "eyebrow")]
+    traced = {}  # groom -> (full method's strands, GT), for the grounding ablations
     for groom, unreliable in cases:
         hair = STYLES[groom].hair_type
         gt = make_groom(groom, skin, seed=0)
@@ -207,17 +208,16 @@ def ablations(skin, q):
         preset = TRACE_PRESETS[hair]
         variants = {
             "full method": TracingConfig(region=hair),
-            "no crossing-aware suppression": TracingConfig(
-                region=hair, trace=replace(preset, crossing_aware=False)
-            ),
             "no opacity weighting": TracingConfig(
                 region=hair,
                 mean_shift=replace(MEAN_SHIFT_PRESETS[hair], opacity_weighting=False),
                 trace=replace(preset, opacity_weighting=False),
             ),
         }
-        if unreliable:
-            del variants["no crossing-aware suppression"]
+        if not unreliable:
+            variants["no crossing-aware suppression"] = TracingConfig(
+                region=hair, trace=replace(preset, crossing_aware=False)
+            )
         for name, tcfg in variants.items():
             s, steps = pipeline(g, skin, q, hair, tracing=tcfg)
             ev = evaluate(s, gt, region=hair)
@@ -230,12 +230,10 @@ def ablations(skin, q):
                     "evaluation": ev.to_dict(),
                 }
             )
-            if groom == "beard" and name == "full method" and not unreliable:
-                traced_beard = (s, gt)
-            if groom == "eyebrow" and name == "full method" and not unreliable:
-                traced_brow = (s, gt)
+            if name == "full method" and not unreliable:
+                traced[groom] = (s, gt)
     # stage III ablations: gravity for beards, projection for eyebrows near the glabella
-    s, gt = traced_beard
+    s, gt = traced["beard"]
     for name, cfg in {
         "gravity-blended reference (full)": BeardGroundingConfig(),
         "normal-only reference": BeardGroundingConfig(use_gravity=False),
@@ -256,7 +254,7 @@ def ablations(skin, q):
         rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
     gt_flat = make_groom("eyebrow", skin, seed=0, elevation_deg=(2.0, 6.0))
     flat, _ = pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow")
-    for (s, gt), brow in ((traced_brow, "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
+    for (s, gt), brow in ((traced["eyebrow"], "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
         rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
     return rows
 

@@ -35,6 +35,8 @@ class StageILikeConfig:
         duplicate_offset_mm: offset of duplicates across the strand.
         subsurface_fraction, floater_fraction: outliers under the skin / in the air, as a
             fraction of the needle count.
+        shell_bias: 0..1; drop needles deep inside the hair volume with this probability
+            scaled by their depth rank (0 = no bias).
         unreliable_fraction: extra faint Gaussians on the hairs with badly wrong axes, as a
             fraction of the needle count: the paper's "unreliable directions caused by
             ill-conditioned anisotropy" (appendix "Stage II: Tracing"), the population its
@@ -43,8 +45,6 @@ class StageILikeConfig:
             (benchmarks/bench_stage1_noise.py).
         unreliable_opacity: (min, max) opacity of those.
         unreliable_direction_deg: std of their axis error.
-        shell_bias: 0..1; drop needles deep inside the hair volume with this probability
-            scaled by their depth rank (0 = no bias).
     """
 
     spacing_mm: float = 0.3
