@@ -578,9 +578,16 @@ def demo(
         record = folder / "demo_capture.json"
         have_capture = (cap_dir / "gt_strands.npz").exists()
         # the record is written before the capture: a capture without one is an older demo's
-        if (record.exists() and json.loads(record.read_text()) != made_as) or (
-            have_capture and not record.exists()
-        ):
+        made_before = None
+        if record.exists():
+            try:
+                made_before = json.loads(record.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise StrandcapError(
+                    f"{record}: is not a readable demo record ({exc}); remove the folder or pass "
+                    "another --out"
+                ) from None
+        if (record.exists() and made_before != made_as) or (have_capture and not record.exists()):
             raise StrandcapError(
                 f"{folder}: holds a demo made with other options (or by an older strandcap); "
                 "pass another --out or remove the folder"

@@ -114,6 +114,13 @@ def test_demo_refuses_a_folder_made_with_other_options(tmp_path):
     r = run("demo", "--out", older)
     assert r.returncode == 1 and "older strandcap" in r.stderr and "Traceback" not in r.stderr
     assert not (older / "run").exists() and not (older / "demo_capture.json").exists()
+    broken = tmp_path / "broken"  # a record cut short (a full disk, an editor)
+    broken.mkdir()
+    (broken / "demo_capture.json").write_text('{"region": "eyeb')
+    r = run("demo", "--out", broken)
+    assert r.returncode == 1 and "demo_capture.json: is not a readable demo record" in r.stderr
+    assert "Traceback" not in r.stderr and "unexpected" not in r.stderr
+    assert sorted(p.name for p in broken.iterdir()) == ["demo_capture.json"]
 
 
 def test_validate_reports_ok_and_problems(tmp_path):
