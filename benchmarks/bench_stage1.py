@@ -2,6 +2,7 @@
 the gate (same seed, same iterations), then stages II+III on its output.
 
     .venv/bin/python benchmarks/bench_stage1.py [eyebrow|brow_patch|beard|beard_patch ...] [--subsurface]
+        [--subsurface-mm MM] [--loose-mattes PX] [--eps MM] [--res PX] [--iterations N]
 
 Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
 whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
@@ -18,12 +19,17 @@ the mesh, down to max_distance under the skin: ``InitConfig.subsurface``), the s
 the paper shows the ungated optimiser keeping sub-surface Gaussians; the default starts both
 from strandcap's initialisation, outside the skin. ``--subsurface-mm MM`` lets that start reach
 MM under the skin (``InitConfig.subsurface_mm``; a plain 3DGS is bounded only by the hull).
+
+``--eps MM`` sets the gate's tolerance (paper: 3 mm, for registration error and root
+proximity) in both arms; ``--res PX`` and ``--iterations N`` override a case's image size and
+stage I steps.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -64,19 +70,21 @@ CASES = {
         iterations=1500,
     ),
     # a small patch of the full-density beard on the chin (~600 strands rooted within 15 mm),
-    # framed on it: 0.22 mm per pixel, where "beard" above spreads 3,000 strands over the whole
-    # beard at 0.83 mm per pixel (a hair covers 8% of a pixel, and matte > 0.5 only where
-    # several overlap)
+    # framed on it at 512 px: 0.11 mm per pixel (the brow patch's; the paper's photographs:
+    # about 0.06 mm), where "beard" above spreads 3,000 strands over the whole beard at 0.83 mm
+    # per pixel (a hair covers 8% of a pixel, and matte > 0.5 only where several overlap).
+    # 3,000 iterations: at 1,500 the training views score IoU 0.87 (held out 0.82), i.e. a
+    # volume of overlapping hairs needs more steps and Gaussians than a brow
     "beard_patch": dict(
         synth=SynthConfig(
             groom="beard",
             views=20,
-            resolution=256,
+            resolution=512,
             patch=CHIN_PATCH,
             render=RenderConfig(spp=32),
         ),
         region="beard",
-        iterations=1500,
+        iterations=3000,
     ),
 }
 
@@ -124,10 +132,14 @@ def loosen_mattes(cap, px: int) -> None:
             v.mattes[r] = np.clip(np.maximum(cv2.GaussianBlur(grown, (0, 0), px / 2), m), 0, 1)
 
 
-def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
+def run_case(
+    name, spec, subsurface=False, loose=0, subsurface_mm=None, eps_mm=None, res=None, iterations=None
+):
     torch.set_num_threads(2)
     t = time.perf_counter()
-    sc = synthesize(spec["synth"])
+    synth = spec["synth"] if res is None else replace(spec["synth"], resolution=res)
+    iterations = iterations or spec["iterations"]
+    sc = synthesize(synth)
     cap = sc.capture
     if loose:
         loosen_mattes(cap, loose)
@@ -137,7 +149,9 @@ def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
     prep = time.perf_counter() - t
     rows = []
     for gate in (True, False):
-        cfg = preset(spec["region"], iterations=spec["iterations"], gate=gate)
+        cfg = preset(spec["region"], iterations=iterations, gate=gate)
+        if eps_mm is not None:
+            cfg.gate_eps_mm = eps_mm  # both arms: the "deeper than eps" share is measured with it
         cfg.init.subsurface = subsurface
         cfg.init.subsurface_mm = subsurface_mm
         views = prepare_views(cap, cfg.region, ori, depth, torch.device("cpu"))
@@ -151,6 +165,7 @@ def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
         tag = ("gated" if gate else "ungated") + ("_subsurface" if subsurface else "")
         tag += f"_loose{loose}" if loose else ""
         tag += f"_deep{subsurface_mm:g}" if subsurface and subsurface_mm is not None else ""
+        tag += _variant_tag(eps_mm, res, iterations if iterations != spec["iterations"] else None)
         picture(
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
@@ -192,33 +207,47 @@ def run_case(name, spec, subsurface=False, loose=0, subsurface_mm=None):
     rows.append(
         {
             "benchmark": f"{name}: ungated / gated opacity deeper than eps under the skin",
-            "value": f"{deep_ratio:.1f}x ({100 * rows[1]['deep']:.2f}% / {100 * rows[0]['deep']:.2f}%)",
+            "value": (f"{deep_ratio:.1f}x" if rows[1]["deep"] > 0 else "none in either arm")
+            + f" ({100 * rows[1]['deep']:.2f}% / {100 * rows[0]['deep']:.2f}%)",
             "goal": "reported",
         }
     )
     return rows
 
 
+def _variant_tag(eps_mm, res, iterations) -> str:
+    """File-name suffix of the options that change a case's capture or schedule."""
+    tag = f"_eps{eps_mm:g}" if eps_mm is not None else ""
+    tag += f"_{res}px" if res is not None else ""
+    return tag + (f"_{iterations}it" if iterations is not None else "")
+
+
+def _take(args: list[str], flag: str, kind):
+    """Remove ``flag VALUE`` from ``args`` and return VALUE as ``kind`` (None if absent)."""
+    if flag not in args:
+        return None
+    i = args.index(flag)
+    value = kind(args[i + 1])
+    del args[i : i + 2]
+    return value
+
+
 def main():
     args = sys.argv[1:]
     subsurface = "--subsurface" in args
-    loose = 0
-    if "--loose-mattes" in args:
-        i = args.index("--loose-mattes")
-        loose = int(args[i + 1])
-        del args[i : i + 2]
-    subsurface_mm = None
-    if "--subsurface-mm" in args:
-        i = args.index("--subsurface-mm")
-        subsurface_mm = float(args[i + 1])
-        del args[i : i + 2]
+    loose = _take(args, "--loose-mattes", int) or 0
+    subsurface_mm = _take(args, "--subsurface-mm", float)
+    eps_mm = _take(args, "--eps", float)
+    res = _take(args, "--res", int)
+    iterations = _take(args, "--iterations", int)
     names = [a for a in args if not a.startswith("--")] or list(CASES)
     rows = []
     for n in names:
-        rows += run_case(n, CASES[n], subsurface, loose, subsurface_mm)
+        rows += run_case(n, CASES[n], subsurface, loose, subsurface_mm, eps_mm, res, iterations)
     rows.append({"benchmark": "peak RSS", "value": f"{peak_rss_mb():.0f} MB"})
     tag = ("_subsurface" if subsurface else "") + (f"_loose{loose}" if loose else "")
     tag += f"_deep{subsurface_mm:g}" if subsurface and subsurface_mm is not None else ""
+    tag += _variant_tag(eps_mm, res, iterations)
     report("bench_stage1_" + "_".join(names) + tag, rows)
 
 
