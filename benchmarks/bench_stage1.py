@@ -5,7 +5,7 @@ the gate (same seed, same iterations), then stages II+III on its output.
         [--subsurface-mm MM] [--loose-mattes PX] [--eps MM] [--res PX] [--iterations N]
 
 Per run: held-out-view matte IoU and PSNR, time, Gaussian count, and the share of opacity mass
-whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (< -3 mm).
+whose centre lies inside the head (signed distance < 0) or deeper than the gate's eps (3 mm).
 Pictures of both runs go to docs/stage1/.
 
 ``--loose-mattes PX`` grows every matte by PX pixels with a soft edge (an elliptical dilation,
@@ -138,7 +138,7 @@ def run_case(
     torch.set_num_threads(2)
     t = time.perf_counter()
     synth = spec["synth"] if res is None else replace(spec["synth"], resolution=res)
-    iterations = iterations or spec["iterations"]
+    steps = iterations or spec["iterations"]
     sc = synthesize(synth)
     cap = sc.capture
     if loose:
@@ -149,7 +149,7 @@ def run_case(
     prep = time.perf_counter() - t
     rows = []
     for gate in (True, False):
-        cfg = preset(spec["region"], iterations=iterations, gate=gate)
+        cfg = preset(spec["region"], iterations=steps, gate=gate)
         if eps_mm is not None:
             cfg.gate_eps_mm = eps_mm  # both arms: the "deeper than eps" share is measured with it
         cfg.init.subsurface = subsurface
@@ -165,7 +165,7 @@ def run_case(
         tag = ("gated" if gate else "ungated") + ("_subsurface" if subsurface else "")
         tag += f"_loose{loose}" if loose else ""
         tag += f"_deep{subsurface_mm:g}" if subsurface and subsurface_mm is not None else ""
-        tag += _variant_tag(eps_mm, res, iterations if iterations != spec["iterations"] else None)
+        tag += _variant_tag(eps_mm, res, iterations)
         picture(
             g, cap, q, f"{name}_{tag}.png", f"{name}, {tag}: {100 * inside:.1f}% of opacity inside the skin"
         )
