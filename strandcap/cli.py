@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from strandcap import __version__
-from strandcap.core.errors import CaptureError, StrandcapError
+from strandcap.core.errors import CaptureError, FormatError, StrandcapError
 
 log = logging.getLogger("strandcap.cli")
 
@@ -557,6 +557,7 @@ def demo(
         from strandcap.eval import format_table
         from strandcap.eval.metrics import Evaluation
         from strandcap.io.atomic import write_text_atomic
+        from strandcap.io.json_records import read_json_object
         from strandcap.pipeline import reconstruct as run_reconstruct
         from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
@@ -581,13 +582,13 @@ def demo(
         made_before = None
         if record.exists():
             try:
-                made_before = json.loads(record.read_text())
-            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                made_before = read_json_object(record)
+            except FormatError as exc:
                 raise StrandcapError(
-                    f"{record}: is not a readable demo record ({exc}); remove the folder or pass "
-                    "another --out"
+                    f"{record}: is not a readable demo record ({exc.problem}); remove the folder "
+                    "or pass another --out"
                 ) from None
-        if (record.exists() and made_before != made_as) or (have_capture and not record.exists()):
+        if (made_before is not None and made_before != made_as) or (have_capture and made_before is None):
             raise StrandcapError(
                 f"{folder}: holds a demo made with other options (or by an older strandcap); "
                 "pass another --out or remove the folder"
@@ -619,7 +620,7 @@ def demo(
         finally:
             close()
         run_dir = folder / "run"
-        ev = Evaluation.from_dict(json.loads((run_dir / "metrics.json").read_text()))
+        ev = Evaluation.from_dict(read_json_object(run_dir / "metrics.json"))
         typer.echo(format_table(ev, f"{region} demo: reconstructed vs ground truth"))
         _print_summary(summary, run_dir)
         typer.echo(f"total {time.perf_counter() - t0:.0f} s")

@@ -26,6 +26,7 @@ import numpy as np
 
 from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
 from strandcap.core.errors import StrandcapError
+from strandcap.io.json_records import read_json_object
 
 log = logging.getLogger(__name__)
 
@@ -293,8 +294,8 @@ def build_report(
     for name in ("summary.json", "config.json", "strands.npz", "gaussians.ply"):
         if not (run_dir / name).exists():
             raise StrandcapError(f"{run_dir / name}: missing; is {run_dir} a finished strandcap run?")
-    summary = _read_json(run_dir / "summary.json")
-    config = _read_json(run_dir / "config.json")
+    summary = read_json_object(run_dir / "summary.json")
+    config = read_json_object(run_dir / "config.json")
     region = summary.get("region", config.get("region", "eyebrow"))
     if capture is None:
         capture = summary.get("capture")
@@ -305,7 +306,7 @@ def build_report(
     gaussians = read_gaussians(run_dir / "gaussians.ply")
     metrics = None
     if (run_dir / "metrics.json").exists():
-        metrics = _read_json(run_dir / "metrics.json")
+        metrics = read_json_object(run_dir / "metrics.json")
     gt = None
     if cap.root and (Path(cap.root) / "gt_strands.npz").exists():
         gt = read_strands(Path(cap.root) / "gt_strands.npz")
@@ -562,16 +563,6 @@ def build_report(
         + "\n".join(parts)
         + "</body></html>\n"
     )
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise StrandcapError(f"{path}: not readable JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise StrandcapError(f"{path}: expected a JSON object")
-    return data
 
 
 def _iou_psnr(rec: dict) -> str:
