@@ -3,10 +3,16 @@
     .venv/bin/python benchmarks/bench_tracing.py quality    # eyebrow, eyelash, dense beard
     .venv/bin/python benchmarks/bench_tracing.py ablations  # the paper's four ablations, one table
     .venv/bin/python benchmarks/bench_tracing.py scale      # 1M and 4.2M Gaussians via `strandcap trace`
+    .venv/bin/python benchmarks/bench_tracing.py ceiling    # the quality rows on noise-free Gaussians
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
-"Ours" row. The scale rows run the CLI in a child process (its own peak RSS) on a beard of ~1M
-Gaussians and a long beard of ~4.2M, print per-step timings and score the long beard too.
+"Ours" row, with the strands' count and total length against the ground truth's (duplicates
+of one hair raise SC and precision alike, so read them with the length). The ceiling rows run
+the same grooms from noise-free Gaussians (``NOISE_FREE``: every needle on its hair, no gaps,
+duplicates or outliers; a 5,000-strand long beard too): what stages II+III lose on the
+grooms' geometry alone. The scale rows run the CLI in a child process (its own peak RSS) on a
+beard of ~1M Gaussians and a long beard of ~4.2M, print per-step timings and score the long
+beard too.
 """
 
 from __future__ import annotations
@@ -51,6 +57,15 @@ ROOT_GOAL = {"eyebrow": 0.98, "eyelash": 0.98, "beard": 0.95, "mustache": 0.95}
 GRAVITY = (0.0, -1.0, 0.0)
 #: faint, badly oriented Gaussians per true needle in the ablations' "+ unreliable" arms
 UNRELIABLE_FRACTION = 0.5
+#: the ceiling rows' input: needles exactly on the hairs, nothing missing, no outliers
+NOISE_FREE = StageILikeConfig(
+    position_noise_mm=0.0,
+    direction_noise_deg=0.0,
+    missing_fraction=0.0,
+    duplicate_fraction=0.0,
+    subsurface_fraction=0.0,
+    floater_fraction=0.0,
+)
 
 
 def fmt_scores(ev) -> str:
@@ -73,18 +88,21 @@ def pipeline(g, skin, q, hair, tracing=None, grounding=None):
     return s, steps
 
 
-def quality_row(groom, skin, q):
+def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: int | None = None):
+    """Stages II+III on ``groom``'s Gaussians (stage-I-like, or ``noise``) against its strands."""
     hair = STYLES[groom].hair_type
-    gt = make_groom(groom, skin, seed=0)
-    g = gaussians_from_strands(gt, skin, seed=0)
+    gt = make_groom(groom, skin, seed=0, count=count)
+    g = gaussians_from_strands(gt, skin, noise, seed=0)
     s, steps = pipeline(g, skin, q, hair)
     ev = evaluate(s, gt, region=hair)
     paper = PAPER[hair if hair in PAPER else "beard"]
     ok_f1_sc = all(x.f1 >= paper[2 * i] and x.sc >= paper[2 * i + 1] for i, x in enumerate(ev.scores))
     ok_root = min(x.root_accuracy for x in ev.scores) >= ROOT_GOAL[hair]
     return {
-        "benchmark": f"{groom}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}), "
-        f"{100 * s.grounded.mean():.0f}% rooted; " + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
+        "benchmark": f"{groom}{' (noise-free)' if noise is NOISE_FREE else ''}: {len(g)} Gaussians -> "
+        f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
+        f"{gt.arc_lengths().sum() / 1e3:.2f} m), {100 * s.grounded.mean():.0f}% rooted; "
+        + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
         "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}",
         "goal": "paper "
         + " / ".join(f"{paper[i]:.3f}, {paper[i + 1]:.3f}" for i in (0, 2, 4))
@@ -353,10 +371,10 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    unknown = [w for w in what if w not in ("quality", "ablations", "scale")]
+    unknown = [w for w in what if w not in ("quality", "ablations", "scale", "ceiling")]
     if unknown:
         raise SystemExit(
-            f"bench_tracing.py: unknown part {unknown[0]!r}; give quality, ablations and/or scale"
+            f"bench_tracing.py: unknown part {unknown[0]!r}; give quality, ablations, scale and/or ceiling"
         )
     skin = load_head()
     q = MeshQuery(skin)
@@ -367,6 +385,9 @@ def main():
         rows += ablations(skin, q)
     if "scale" in what:
         rows += scale(skin)
+    if "ceiling" in what:
+        rows += [quality_row(gm, skin, q, NOISE_FREE) for gm in ("eyebrow", "eyelash", "beard")]
+        rows.append(quality_row("long_beard", skin, q, NOISE_FREE, count=5000))
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 
