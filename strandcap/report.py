@@ -369,6 +369,7 @@ def build_report(
         parts.append(
             f'<p class="note">strands: predicted {metrics["n_pred"]}, ground truth {metrics["n_gt"]} '
             f"(ratio {metrics['strand_count_ratio']:.3f}); "
+            f"total length ratio {metrics.get('total_length_ratio', float('nan')):.3f}; "
             f"length W1 {metrics['length_wasserstein_mm']:.3f} mm, "
             f"histogram L1 {metrics['length_hist_l1']:.3f}. F1 and SC as in the paper (section 4), "
             f"at its thresholds for the region.</p>"

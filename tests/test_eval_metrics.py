@@ -5,7 +5,7 @@ import pytest
 
 from strandcap.core import Strands
 from strandcap.eval import evaluate, format_table
-from strandcap.eval.metrics import evaluate_reference
+from strandcap.eval.metrics import Evaluation, evaluate_reference
 
 
 def wavy_strands(n=60, length=6.0, seed=0):
@@ -27,7 +27,25 @@ def test_identical_strands_score_one_everywhere():
     for s in ev.scores:
         assert (s.precision, s.recall, s.f1, s.sc, s.root_accuracy) == pytest.approx((1, 1, 1, 1, 1))
     assert ev.strand_count_ratio == 1 and ev.length_wasserstein_mm == 0 and ev.length_hist_l1 == 0
+    assert ev.total_length_ratio == pytest.approx(1.0)
     assert "F1" in format_table(ev)
+
+
+def test_a_groom_with_every_hair_twice_scores_perfectly_but_twice_the_length():
+    # duplicates sit on the hairs, so precision, recall and SC cannot see them; the length can
+    gt = wavy_strands()
+    twice = Strands.concatenate([gt, gt])
+    ev = evaluate(twice, gt, region="eyebrow")
+    for s in ev.scores:
+        assert (s.f1, s.sc) == pytest.approx((1.0, 1.0))
+    assert ev.total_length_ratio == pytest.approx(2.0)
+    assert "total length ratio 2.000" in format_table(ev)
+
+
+def test_an_evaluation_record_from_before_the_length_ratio_still_reads():
+    d = evaluate(wavy_strands(), wavy_strands(), region="eyebrow").to_dict()
+    del d["total_length_ratio"]
+    assert np.isnan(Evaluation.from_dict(d).total_length_ratio)
 
 
 def test_shift_by_0_15_mm_fails_at_0_1_and_passes_at_0_2():

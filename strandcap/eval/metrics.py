@@ -61,7 +61,11 @@ class ThresholdScore:
 
 @dataclass
 class Evaluation:
-    """All metrics of a prediction against ground truth."""
+    """All metrics of a prediction against ground truth.
+
+    ``total_length_ratio`` is the predicted strands' summed arc length over the ground truth's:
+    the groom's density. Read F1 and SC with it: duplicates of one hair raise precision and SC
+    alike, and only the length shows them (NaN in records written before it existed)."""
 
     scores: list[ThresholdScore]
     n_pred: int
@@ -70,6 +74,7 @@ class Evaluation:
     length_wasserstein_mm: float
     length_hist_l1: float
     spacing_mm: float
+    total_length_ratio: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -208,6 +213,7 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
         length_wasserstein_mm=_wasserstein(lp, lg),
         length_hist_l1=_hist_l1(lp, lg),
         spacing_mm=h,
+        total_length_ratio=float(lp.sum() / lg.sum()) if lg.sum() > 0 else float("nan"),
     )
 
 
@@ -324,6 +330,7 @@ def format_table(ev: Evaluation, title: str = "") -> str:
         )
     lines.append(
         f"strands: predicted {ev.n_pred}, GT {ev.n_gt} (ratio {ev.strand_count_ratio:.3f}); "
+        f"total length ratio {ev.total_length_ratio:.3f}; "
         f"length W1 {ev.length_wasserstein_mm:.3f} mm, histogram L1 {ev.length_hist_l1:.3f}"
     )
     return "\n".join(lines)
