@@ -717,6 +717,14 @@ def trace_cmd(
         bool, typer.Option(help="Run stage III (grounding); off leaves raw traced strands.")
     ] = True,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override a stage II or III field by its path in the OUT.json record, e.g. --set "
+            "tracing.trace.cylinder_mm=0.2 --set grounding.beard.use_gravity=false (repeatable).",
+        ),
+    ] = None,
 ):
     """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
     import dataclasses
@@ -730,11 +738,10 @@ def trace_cmd(
         from strandcap.io import registry
         from strandcap.io.atomic import write_text_atomic
         from strandcap.logging_utils import progress
-        from strandcap.stages.grounding import GROUNDING_REGIONS, GroundingConfig
+        from strandcap.stages.grounding import GROUNDING_REGIONS
         from strandcap.stages.grounding import ground as ground_strands
         from strandcap.stages.tracing import (
             TRACE_STEPS,
-            TracingConfig,
             smooth_after_grounding,
             trace_gaussians,
         )
@@ -767,8 +774,7 @@ def trace_cmd(
         g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm))
         if len(g) == 0:
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
-        tcfg = TracingConfig(region=region if region != "auto" else "beard")
-        gcfg = GroundingConfig(region=region)
+        tcfg, gcfg = _trace_config(region, set_ or ())
         steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
         t0 = time.perf_counter()
@@ -818,6 +824,48 @@ def trace_cmd(
         )
 
     _guard(run)
+
+
+@dataclasses.dataclass
+class TraceCommandConfig:
+    """What ``strandcap trace`` runs, as ``--set`` addresses it.
+
+    Attributes:
+        tracing: stage II (the region's presets where a group is None).
+        grounding: stage III.
+    """
+
+    tracing: object
+    grounding: object
+
+
+def _trace_config(region: str, sets) -> tuple:
+    """Stage II and III configurations for ``trace``: the region's, with ``--set`` applied and
+    checked before any work (one sentence on a bad path or value)."""
+    from strandcap.config_checks import value_problems
+    from strandcap.config_overrides import apply_overrides
+    from strandcap.stages.grounding import GroundingConfig, regions
+    from strandcap.stages.tracing import TracingConfig
+
+    tracing = TracingConfig(region=region if region != "auto" else "beard")
+    cfg = apply_overrides(TraceCommandConfig(tracing, GroundingConfig(region=region)), sets)
+    try:
+        tcfg = cfg.tracing.with_presets()
+    except ValueError as exc:
+        raise StrandcapError(f"tracing: {exc}") from None
+    bad = [
+        *tcfg.problems(),
+        *value_problems(
+            cfg.grounding,
+            "grounding.",
+            regions.POSITIVE_FIELDS,
+            regions.FRACTION_FIELDS,
+            regions.SIGNED_FIELDS,
+        ),
+    ]
+    if bad:
+        raise StrandcapError(f"configuration: {bad[0]}")
+    return tcfg, cfg.grounding
 
 
 @app.command(name="eval")

@@ -187,6 +187,29 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert not (d / "x.usdc").exists() and not (d / "x.usdc.json").exists()
 
 
+def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians):
+    import json
+
+    d = eyebrow_gaussians
+    out = d / "wide.npz"
+    args = ("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    r = run(*args, "--set", "tracing.trace.cylinder_mm=0.2", "--set", "grounding.eyebrow.method=proximity")
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((d / "wide.npz.json").read_text())
+    assert rec["tracing"]["trace"]["cylinder_mm"] == 0.2 and rec["trace_preset"]["cylinder_mm"] == 0.2
+    assert rec["tracing"]["trace"]["radius_mm"] == 0.2  # the rest of the eyebrow preset stays
+    assert rec["grounding"]["eyebrow"]["method"] == "proximity"
+    for bad, words in [
+        ("tracing.trace.cylinder=0.2", "unknown field 'cylinder'"),
+        ("tracing.trace.cylinder_mm=wide", "not a valid float"),
+        ("tracing.trace.cylinder_mm=-1", "tracing.trace.cylinder_mm"),
+    ]:
+        r = run(*args[:-1], d / "bad.npz", "--set", bad)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not (d / "bad.npz").exists() and not (d / "bad.npz.json").exists()
+
+
 def test_orient_writes_maps_and_previews_per_view(tmp_path):
     from strandcap.stages.orientation import load_orientations
 
