@@ -842,9 +842,8 @@ class TraceCommandConfig:
 def _trace_config(region: str, sets) -> tuple:
     """Stage II and III configurations for ``trace``: the region's, with ``--set`` applied and
     checked before any work (one sentence on a bad path or value)."""
-    from strandcap.config_checks import value_problems
     from strandcap.config_overrides import apply_overrides
-    from strandcap.stages.grounding import GroundingConfig, regions
+    from strandcap.stages.grounding import GroundingConfig
     from strandcap.stages.tracing import TracingConfig
 
     tracing = TracingConfig(region=region if region != "auto" else "beard")
@@ -853,16 +852,7 @@ def _trace_config(region: str, sets) -> tuple:
         tcfg = cfg.tracing.with_presets()
     except ValueError as exc:
         raise StrandcapError(f"tracing: {exc}") from None
-    bad = [
-        *tcfg.problems(),
-        *value_problems(
-            cfg.grounding,
-            "grounding.",
-            regions.POSITIVE_FIELDS,
-            regions.FRACTION_FIELDS,
-            regions.SIGNED_FIELDS,
-        ),
-    ]
+    bad = [*tcfg.problems(), *cfg.grounding.problems()]
     if bad:
         raise StrandcapError(f"configuration: {bad[0]}")
     return tcfg, cfg.grounding

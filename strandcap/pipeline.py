@@ -59,7 +59,7 @@ class ReconstructConfig:
         (:mod:`strandcap.config_checks`). Checked before a run starts, so a bad ``--set`` fails
         before any work or output."""
         from strandcap.config_checks import value_problems
-        from strandcap.stages import gaussians, grounding, orientation
+        from strandcap.stages import gaussians, orientation
 
         cfg = self.resolved()
         return [
@@ -71,13 +71,7 @@ class ReconstructConfig:
                 gaussians.config.FRACTION_FIELDS,
             ),
             *cfg.tracing.problems(),
-            *value_problems(
-                cfg.grounding,
-                "grounding.",
-                grounding.regions.POSITIVE_FIELDS,
-                grounding.regions.FRACTION_FIELDS,
-                grounding.regions.SIGNED_FIELDS,
-            ),
+            *cfg.grounding.problems(),
         ]
 
     def resolved(self) -> ReconstructConfig:

@@ -75,6 +75,14 @@ class GroundingConfig:
     eyelash: EyelashGroundingConfig = field(default_factory=EyelashGroundingConfig)
     eyebrow: EyebrowGroundingConfig = field(default_factory=EyebrowGroundingConfig)
 
+    def problems(self) -> list[str]:
+        """What is wrong with the values, one sentence each (empty when all is well): every
+        number finite and at least 0 except the :data:`SIGNED_FIELDS`, the sizes in
+        :data:`POSITIVE_FIELDS` above 0 and the shares in :data:`FRACTION_FIELDS` at most 1."""
+        from strandcap.config_checks import value_problems
+
+        return value_problems(self, "grounding.", POSITIVE_FIELDS, FRACTION_FIELDS, SIGNED_FIELDS)
+
 
 def hair_region_of_label(name: str) -> str | None:
     """The hair region a mesh label stands for (``"eyebrow_l"`` -> ``"eyebrow"``), or None."""
