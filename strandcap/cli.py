@@ -842,19 +842,15 @@ class TraceCommandConfig:
 def _trace_config(region: str, sets) -> tuple:
     """Stage II and III configurations for ``trace``: the region's, with ``--set`` applied and
     checked before any work (one sentence on a bad path or value)."""
+    from strandcap.config_checks import require_no_problems, tracing_in_force
     from strandcap.config_overrides import apply_overrides
     from strandcap.stages.grounding import GroundingConfig
     from strandcap.stages.tracing import TracingConfig
 
     tracing = TracingConfig(region=region if region != "auto" else "beard")
     cfg = apply_overrides(TraceCommandConfig(tracing, GroundingConfig(region=region)), sets)
-    try:
-        tcfg = cfg.tracing.with_presets()
-    except ValueError as exc:
-        raise StrandcapError(f"tracing: {exc}") from None
-    bad = [*tcfg.problems(), *cfg.grounding.problems()]
-    if bad:
-        raise StrandcapError(f"configuration: {bad[0]}")
+    tcfg = tracing_in_force(cfg.tracing)
+    require_no_problems([*tcfg.problems(), *cfg.grounding.problems()])
     return tcfg, cfg.grounding
 
 

@@ -13,6 +13,24 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from strandcap.core.errors import StrandcapError
+
+
+def tracing_in_force(tracing):
+    """``tracing.with_presets()`` (a :class:`~strandcap.stages.tracing.TracingConfig` with its
+    region's presets filled in), an unknown region told as one sentence."""
+    try:
+        return tracing.with_presets()
+    except ValueError as exc:
+        raise StrandcapError(f"tracing: {exc}") from None
+
+
+def require_no_problems(problems: list[str]) -> None:
+    """Stop with the first of ``problems`` (sentences from :func:`value_problems` and the
+    configurations' ``problems()``) before any work or output; nothing when it is empty."""
+    if problems:
+        raise StrandcapError(f"configuration: {problems[0]}")
+
 
 def value_problems(
     cfg,

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from strandcap.config_checks import require_no_problems, tracing_in_force
 from strandcap.core.errors import StrandcapError
 from strandcap.stages.gaussians import GaussianStageConfig, preset
 from strandcap.stages.grounding import GroundingConfig
@@ -227,13 +228,9 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     from strandcap.stages.gaussians import evaluate_views, pick_device, prepare_views, train_gaussians
 
     cfg = cfg.resolved()
-    try:  # after every override (a region set by hand picks its own presets)
-        cfg = dataclasses.replace(cfg, tracing=cfg.tracing.with_presets())
-    except ValueError as exc:
-        raise StrandcapError(f"tracing: {exc}") from None
-    bad = cfg.problems()
-    if bad:
-        raise StrandcapError(f"configuration: {bad[0]}")
+    # after every override (a region set by hand picks its own presets)
+    cfg = dataclasses.replace(cfg, tracing=tracing_in_force(cfg.tracing))
+    require_no_problems(cfg.problems())
     out = Path(out)
     cap = load_capture(capture_path, CaptureOptions(unit_mm=unit_mm, regions=(cfg.region,)))
     try:
