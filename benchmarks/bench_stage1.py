@@ -234,12 +234,19 @@ def _take(args: list[str], flag: str, kind):
 
 def main():
     args = sys.argv[1:]
+    if "-h" in args or "--help" in args:
+        print(__doc__)
+        return
     subsurface = "--subsurface" in args
     loose = _take(args, "--loose-mattes", int) or 0
     subsurface_mm = _take(args, "--subsurface-mm", float)
     eps_mm = _take(args, "--eps", float)
     res = _take(args, "--res", int)
     iterations = _take(args, "--iterations", int)
+    unknown = [a for a in args if a != "--subsurface" and a not in CASES]
+    if unknown:
+        cases = ", ".join(CASES)
+        sys.exit(f"bench_stage1.py: unknown argument(s) {' '.join(unknown)}; cases: {cases} (--help)")
     names = [a for a in args if not a.startswith("--")] or list(CASES)
     rows = []
     for n in names:

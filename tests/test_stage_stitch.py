@@ -130,3 +130,55 @@ def test_smoothing_step_straightens_a_jittered_strand_and_keeps_its_attributes()
     assert off_curve(out.points) < 0.6 * off_curve(noisy)
     with pytest.raises(ValueError, match="sigma_mm"):
         smooth_strands(s, SmoothConfig(sigma_mm=-1.0), 0.3)
+
+
+def _line(start, end, spacing=0.1):
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    n = int(round(np.linalg.norm(end - start) / spacing)) + 1
+    return start + np.linspace(0, 1, n)[:, None] * (end - start)
+
+
+def test_junction_cleanup_gives_a_hair_back_the_piece_a_crossing_path_took():
+    """Hair H runs straight along x from 0 to 10; hair K meets it at x = 5 from 35 deg below.
+    The tracer made strand A = K's stretch, then (turning 35 deg) H's second half, and strand
+    B = H's first half ending at the junction. Clean-up hands H's second half to B."""
+    from strandcap.stages.tracing.stitching import junction_cleanup
+
+    k_start = np.array([5.0, 0.0, 0.0]) - 5.0 * np.array([np.cos(np.radians(35)), np.sin(np.radians(35)), 0])
+    a = np.concatenate([_line(k_start, [5, 0, 0]), _line([5, 0, 0], [10, 0, 0])[1:]])
+    b = _line([0, 0.02, 0], [4.9, 0.02, 0])
+    s, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig())
+    assert n == 1 and s.n_strands == 2
+    lengths = s.arc_lengths()
+    h = s[int(np.argmax(np.abs([p[-1, 0] - p[0, 0] for p in s])))].strand(0)
+    assert np.abs(h[:, 1]).max() < 0.03  # one straight strand along H, 0 to 10
+    assert abs(h[:, 0].max() - 10) < 1e-6 and abs(h[:, 0].min()) < 1e-6
+    assert sorted(lengths) == pytest.approx([5.0, 10.0], abs=0.05)  # K's stretch ends at the junction
+
+
+def test_junction_cleanup_leaves_a_straight_strand_and_a_crossing_end_alone():
+    """B ends on the middle of a straight strand A at 35 deg: A does not kink there, and B turning
+    into A would bend more than junction_angle_deg, so nothing is re-paired."""
+    from strandcap.stages.tracing.stitching import junction_cleanup
+
+    a = _line([0, 0, 0], [10, 0, 0])
+    b_start = np.array([5.0, 0.0, 0.0]) - 4.0 * np.array([np.cos(np.radians(35)), np.sin(np.radians(35)), 0])
+    b = _line(b_start, [4.95, -0.02, 0])
+    s, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig())
+    assert n == 0 and s.n_strands == 2
+    s, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig(junction_mm=0.0))
+    assert n == 0
+
+
+def test_junction_candidates_match_all_pairs():
+    from strandcap.stages.tracing.stitching import junction_candidates, junction_candidates_reference
+
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0, 4, (400, 3))
+    points = rng.uniform(0, 4, (3000, 3))
+    points[:20] = pos[:20]  # coincident points count
+    got = junction_candidates(pos, points, 0.3)
+    ref = junction_candidates_reference(pos, points, 0.3)
+    assert len(ref[0]) > 100
+    pairs = [set(zip(*(x.tolist() for x in found), strict=True)) for found in (got, ref)]
+    assert pairs[0] == pairs[1]

@@ -1,5 +1,5 @@
-"""Stage II.3 stitching (paper section 3.2): OverlapMerge(TipLink(EnclosedPrune(strands))),
-repeated until nothing changes (at most ``rounds`` times).
+"""Stage II.3 stitching (paper section 3.2): OverlapMerge(TipLink(JunctionCleanup(
+EnclosedPrune(strands)))), repeated until nothing changes (at most ``rounds`` times).
 
 EnclosedPrune removes a strand when nearly all of it runs along one longer strand: its points
 lie within ``enclosed_mm`` of that strand, with consistent tangents (< ``enclosed_deg``), in
@@ -9,7 +9,10 @@ Two ends link when they are within ``link_mm``, their outward tangents are nearl
 (< ``angle_deg`` from anti-parallel) and the gap continues both strands (the gap direction is
 within ``angle_deg`` of each outward tangent). Pairs are taken greedily by a score mixing gap
 length and bending, each end at most once (one-to-one), so a crossing cannot be bridged twice.
-OverlapMerge fuses two strands whose ends run along each other (same proximity, tangent and
+Junction clean-up (the paper's "crossing-aware junction cleanup" in TipLink) re-pairs a strand
+end that meets another strand's middle where that strand kinks: the end takes the straighter
+continuation, the kinked strand keeps its other piece. OverlapMerge fuses two strands whose ends
+run along each other (same proximity, tangent and
 monotonicity tests), keeping the longer strand plus the shorter one's remainder.
 """
 
@@ -50,6 +53,17 @@ class StitchConfig:
         angle_deg: largest bend allowed across a link.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
+        junction_mm: junction clean-up (the paper's "crossing-aware junction cleanup" in
+            TipLink): an end of strand B within this of an interior point j of strand A, where
+            A kinks, takes over A's piece beyond j when B runs into it straighter than A does;
+            A keeps its other piece, which now ends at j. It undoes a path that turned onto a
+            crossing hair while that hair's own strand ended there. 0 turns it off.
+        junction_margin_mm: j must lie at least this far from both of A's ends (both pieces
+            are real strands, not a ragged end that TipLink and OverlapMerge handle).
+        junction_window_mm: the directions at j (A's two pieces) and at B's end are measured
+            over this length.
+        junction_angle_deg: largest turn from B's end into the piece it takes.
+        junction_gain_deg: A's own turn at j must exceed B's turn by at least this much.
     """
 
     link_mm: float = 1.2
@@ -62,6 +76,11 @@ class StitchConfig:
     min_overlap_points: int = 3
     min_change_fraction: float = 0.01
     overlap_neighbours: int = 12
+    junction_mm: float = 0.3
+    junction_margin_mm: float = 1.0
+    junction_window_mm: float = 1.5
+    junction_angle_deg: float = 15.0
+    junction_gain_deg: float = 8.0
 
 
 #: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
@@ -525,14 +544,106 @@ def overlap_merge(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     return Strands.concatenate([s[~used], Strands.from_list(merged)]), len(merged)
 
 
+def junction_candidates(
+    pos: np.ndarray,  # [E, 3] end positions
+    points: np.ndarray,  # [P, 3] candidate junction points
+    junction_mm: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """All (end, point) pairs within ``junction_mm``, sorted by (end, point): one batched
+    KD-tree query over the points."""
+    if not len(pos) or not len(points):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    hits = cKDTree(points).query_ball_point(pos, junction_mm, workers=-1, return_sorted=True)
+    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    e = np.repeat(np.arange(len(pos)), cnt)
+    j = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
+    return e, j
+
+
+def junction_candidates_reference(pos, points, junction_mm) -> tuple[np.ndarray, np.ndarray]:
+    """The plain all-pairs version :func:`junction_candidates` is tested against."""
+    d = np.linalg.norm(pos[:, None, :] - points[None, :, :], axis=2)
+    e, j = np.nonzero(d <= junction_mm)
+    return e.astype(np.int64), j.astype(np.int64)
+
+
+def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """One round of junction clean-up (see :class:`StitchConfig` ``junction_*``): ``(strands,
+    number of junctions re-paired)``. Each strand takes part in at most one re-pairing per
+    round, the largest gains first (A's turn at j minus B's turn into the taken piece)."""
+    if cfg.junction_mm <= 0 or s.n_strands < 2:
+        return s, 0
+    n = s.n_strands
+    pts = s.points.astype(np.float64)
+    o = s.offsets
+    sid = np.repeat(np.arange(n), s.counts)
+    arc = polyline.cumulative_arc_length(s.points, o)
+    length = arc[o[1:] - 1]
+    seg = polyline.segment_lengths(s.points, o)
+    seg = seg[seg > 0]
+    if not len(seg):
+        return s, 0
+    m = max(1, int(round(cfg.junction_window_mm / float(np.median(seg)))))
+    local = np.arange(len(pts)) - o[:-1][sid]
+    interior = (arc >= cfg.junction_margin_mm) & (length[sid] - arc >= cfg.junction_margin_mm)
+    interior &= (local >= m) & (s.counts[sid] - 1 - local >= m)
+    cand = np.flatnonzero(interior)
+    if not len(cand):
+        return s, 0
+    head_t, tail_t = end_tangents(s, cfg.junction_window_mm)
+    pos = np.empty((2 * n, 3))
+    out = np.empty((2 * n, 3))
+    pos[0::2], pos[1::2] = pts[o[:-1]], pts[o[1:] - 1]
+    out[0::2], out[1::2] = head_t, tail_t
+    e, j = junction_candidates(pos, pts[cand], cfg.junction_mm)
+    j = cand[j]
+    keep = (sid[j] != e // 2) & np.repeat(length >= cfg.junction_window_mm, 2)[e]
+    e, j = e[keep], j[keep]
+    if not len(e):
+        return s, 0
+    ahead_pt = pts[j + m] - pts[j]
+    ahead_pt /= np.linalg.norm(ahead_pt, axis=1, keepdims=True) + 1e-12
+    behind_pt = pts[j - m] - pts[j]
+    behind_pt /= np.linalg.norm(behind_pt, axis=1, keepdims=True) + 1e-12
+    ob = out[e]
+    forward = np.sum(ob * ahead_pt, 1) >= np.sum(ob * behind_pt, 1)
+    taken = np.where(forward[:, None], ahead_pt, behind_pt)  # the piece of A that B would take
+    left = np.where(forward[:, None], behind_pt, ahead_pt)  # the piece A keeps
+    a_turn = np.degrees(np.arccos(np.clip(-np.sum(left * taken, 1), -1.0, 1.0)))
+    b_turn = np.degrees(np.arccos(np.clip(np.sum(ob * taken, 1), -1.0, 1.0)))
+    in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -cfg.junction_mm  # j is not behind B's end
+    gain = a_turn - b_turn
+    good = (b_turn <= cfg.junction_angle_deg) & (gain >= cfg.junction_gain_deg) & in_front
+    e, j, forward, gain = e[good], j[good], forward[good], gain[good]
+    if not len(e):
+        return s, 0
+    busy = np.zeros(n, bool)
+    spacing = float(np.median(seg))
+    joined, kept = [], []
+    # fixed tie order, then the largest gains first
+    for k in np.lexsort((j, e, -gain)).tolist():
+        b, a = int(e[k] // 2), int(sid[j[k]])
+        if busy[a] or busy[b]:
+            continue
+        busy[a] = busy[b] = True
+        pb = s.strand(b) if e[k] % 2 == 1 else s.strand(b)[::-1]  # B ends where it meets A
+        pa = s.strand(a)
+        i = int(j[k] - o[a])
+        piece = pa[i:] if forward[k] else pa[: i + 1][::-1]
+        joined.append(np.concatenate(_fill_gaps([pb, piece], spacing)))
+        kept.append(pa[: i + 1] if forward[k] else pa[i:])
+    return Strands.concatenate([s[~busy], Strands.from_list(joined + kept)]), len(joined)
+
+
 def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
-    """OverlapMerge(TipLink(EnclosedPrune(strands))), repeated until nothing changes or
-    ``cfg.rounds`` rounds have run (paper: 30)."""
+    """OverlapMerge(TipLink(JunctionCleanup(EnclosedPrune(strands)))), repeated until nothing
+    changes or ``cfg.rounds`` rounds have run (paper: 30)."""
     cfg = cfg or StitchConfig()
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg)
+        s, repaired = junction_cleanup(s, cfg)
         s, links = tip_link_round(s, cfg)
         s, merges = overlap_merge(s, cfg)
-        if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
+        if pruned + repaired + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
     return s
