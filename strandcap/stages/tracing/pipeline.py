@@ -50,6 +50,7 @@ POSITIVE_FIELDS = frozenset(
         "trace.radius_mm",
         "trace.max_steps",
         "stitch.overlap_neighbours",
+        "stitch.junction_window_mm",
         "smooth.spacing_mm",
     }
 )
