@@ -31,7 +31,8 @@ class TraceConfig:
         step_mm: Euler step (paper: 0.3 mm beard/eyebrow, 0.1 mm eyelash).
         radius_mm: tau_r, neighbour radius around the predicted point (paper gives none;
             0.25 mm: below the spacing of neighbouring strands, above needle-centre noise).
-        angle_deg: tau_a, neighbours must be within this of the current direction (chosen 25).
+        angle_deg: tau_a, neighbours must be within this of the current direction (chosen 25;
+            eyebrow preset 20).
         cylinder_mm: r_c, suppression cylinder radius around an accepted segment (chosen 0.12).
         parallel_deg: tau_sim, below this a candidate in the cylinder is redundant (chosen 20).
         min_crossing_mm: L_min, a crossing candidate survives if its look-ahead reaches this.
@@ -78,8 +79,14 @@ class TraceConfig:
 #: 0.925 to 0.929 at 0.1 mm; where a path lost its hair, it had most often gone on along a hair
 #: crossing it at 10-30 deg, inside tau_a (benchmarks/README.md).
 TRACE_PRESETS = {
-    # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder
-    "eyebrow": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder;
+    # tau_a 20 deg: brow hairs cross at 20-25 deg, and with junction clean-up in stitching the
+    # narrower cone gained SC on the stage-I-like eyebrow (0.729 / 0.824 / 0.954 -> 0.743 / 0.834 /
+    # 0.958) and on the eyebrow demo's real stage I output (0.643 / 0.772 / 0.949 -> 0.655 /
+    # 0.784 / 0.950, with 7.2 m of hair instead of 8.0 m); 15 and 18 deg lost on the demo.
+    "eyebrow": TraceConfig(
+        radius_mm=0.2, angle_deg=20.0, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0
+    ),
     "beard": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "mustache": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
