@@ -641,9 +641,11 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
     cfg = cfg or StitchConfig()
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg)
-        s, repaired = junction_cleanup(s, cfg)
+        s, _ = junction_cleanup(s, cfg)
         s, links = tip_link_round(s, cfg)
         s, merges = overlap_merge(s, cfg)
-        if pruned + repaired + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
+        # re-paired junctions do not extend the rounds: on the dense beard counting them added
+        # a fourth round (+20% time) that changed F1 / SC by nothing
+        if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
     return s
