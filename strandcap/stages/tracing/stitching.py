@@ -583,7 +583,8 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     seg = seg[seg > 0]
     if not len(seg):
         return s, 0
-    m = max(1, int(round(cfg.junction_window_mm / float(np.median(seg)))))
+    spacing = float(np.median(seg))
+    m = max(1, int(round(cfg.junction_window_mm / spacing)))
     local = np.arange(len(pts)) - o[:-1][sid]
     interior = (arc >= cfg.junction_margin_mm) & (length[sid] - arc >= cfg.junction_margin_mm)
     interior &= (local >= m) & (s.counts[sid] - 1 - local >= m)
@@ -618,7 +619,6 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(e):
         return s, 0
     busy = np.zeros(n, bool)
-    spacing = float(np.median(seg))
     joined, kept = [], []
     # fixed tie order, then the largest gains first
     for k in np.lexsort((j, e, -gain)).tolist():
