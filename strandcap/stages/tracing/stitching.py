@@ -118,6 +118,18 @@ def end_tangents(s: Strands, tangent_mm: float):
     return heads, tails
 
 
+def strand_ends(s: Strands, tangent_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Both ends of every strand as one array, end ``e = 2 * strand + (0 head, 1 tail)``:
+    positions ``(2S, 3)`` and outward unit tangents ``(2S, 3)`` measured over ``tangent_mm``."""
+    head_t, tail_t = end_tangents(s, tangent_mm)
+    n = s.n_strands
+    pos = np.empty((2 * n, 3))
+    out = np.empty((2 * n, 3))
+    pos[0::2], pos[1::2] = s.roots, s.tips
+    out[0::2], out[1::2] = head_t, tail_t
+    return pos, out
+
+
 def link_candidates(
     pos: np.ndarray,  # [E, 3] end positions
     out: np.ndarray,  # [E, 3] outward unit tangents
@@ -193,12 +205,7 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if multi.sum() < 2:
         return s, 0
     n = s.n_strands
-    head_t, tail_t = end_tangents(s, cfg.tangent_mm)
-    # end e = 2 * strand + (0 head, 1 tail)
-    pos = np.empty((2 * n, 3))
-    out = np.empty((2 * n, 3))
-    pos[0::2], pos[1::2] = s.roots, s.tips
-    out[0::2], out[1::2] = head_t, tail_t
+    pos, out = strand_ends(s, cfg.tangent_mm)
     valid = np.repeat(multi, 2)
     idx = np.flatnonzero(valid)
     a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, cfg.angle_deg)
@@ -591,11 +598,7 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     cand = np.flatnonzero(interior)
     if not len(cand):
         return s, 0
-    head_t, tail_t = end_tangents(s, cfg.junction_window_mm)
-    pos = np.empty((2 * n, 3))
-    out = np.empty((2 * n, 3))
-    pos[0::2], pos[1::2] = pts[o[:-1]], pts[o[1:] - 1]
-    out[0::2], out[1::2] = head_t, tail_t
+    pos, out = strand_ends(s, cfg.junction_window_mm)
     e, j = junction_candidates(pos, pts[cand], cfg.junction_mm)
     j = cand[j]
     keep = (sid[j] != e // 2) & np.repeat(length >= cfg.junction_window_mm, 2)[e]
