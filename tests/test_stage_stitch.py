@@ -182,3 +182,94 @@ def test_junction_candidates_match_all_pairs():
     assert len(ref[0]) > 100
     pairs = [set(zip(*(x.tolist() for x in found), strict=True)) for found in (got, ref)]
     assert pairs[0] == pairs[1]
+
+
+def _straightness(p):
+    """Largest distance of a polyline's points from the chord through its ends (mm)."""
+    d = (p[-1] - p[0]) / np.linalg.norm(p[-1] - p[0])
+    r = p - p[0]
+    return float(np.linalg.norm(r - np.outer(r @ d, d), axis=1).max())
+
+
+def test_crossing_swap_undoes_paths_that_changed_hairs_at_a_shallow_crossing():
+    """Hairs H (along x) and K (20 deg to it) cross at x = 5. The tracer made A = H's first half
+    then K's second half, and B = K's first half then H's second half: both kink by 20 deg
+    where they touch, neither ends there. The swap gives back the two straight hairs."""
+    from strandcap.stages.tracing.stitching import crossing_swap
+
+    c = np.array([5.0, 0.0, 0.0])
+    k = np.array([np.cos(np.radians(20)), np.sin(np.radians(20)), 0.0])
+    h_in, h_out = _line([0, 0, 0], c), _line(c, [10, 0, 0])[1:]
+    k_in, k_out = _line(c - 5 * k, c), _line(c, c + 5 * k)[1:]
+    a, b = np.concatenate([h_in, k_out]), np.concatenate([k_in, h_out])
+    s, n, _ = crossing_swap(Strands.from_list([a, b]), StitchConfig())
+    assert n == 1 and s.n_strands == 2
+    assert max(_straightness(p) for p in s) < 1e-6
+    assert sorted(s.arc_lengths()) == pytest.approx([10.0, 10.0], abs=1e-6)
+    # the two hairs traced right are left alone, and 0 turns the swap off
+    right = Strands.from_list([np.concatenate([h_in, h_out]), np.concatenate([k_in, k_out])])
+    assert crossing_swap(right, StitchConfig())[1] == 0
+    assert crossing_swap(Strands.from_list([a, b]), StitchConfig(swap_mm=0.0))[1] == 0
+
+
+def test_crossing_swap_keeps_curved_hairs_that_touch_tangentially_on_their_own_curves():
+    """Two arcs of radius 8 mm, one bending up and one down, touch tangentially at the origin
+    (eyelashes do). Paths that swapped hairs there make two S-shapes with no kink at the
+    contact: only the turning tells them apart. The swap gives back the two arcs; B runs the
+    other way, as undirected strands may."""
+    from strandcap.stages.tracing.stitching import crossing_swap
+
+    radius = 8.0
+    t = np.linspace(-0.6, 0.6, 97)  # 4.8 mm either side of the contact, 0.1 mm apart
+    up = np.c_[radius * np.sin(t), radius * (1 - np.cos(t)), 0 * t]
+    down = up * np.array([1.0, -1.0, 1.0])
+    mid = len(t) // 2
+    a = np.concatenate([up[: mid + 1], down[mid + 1 :]])
+    b = np.concatenate([down[:mid], up[mid:]])[::-1]
+    s, n, _ = crossing_swap(Strands.from_list([a, b]), StitchConfig())
+    assert n == 1
+    for p in s:  # each strand is one arc: y keeps one sign
+        assert np.all(p[:, 1] >= -1e-9) or np.all(p[:, 1] <= 1e-9)
+    assert sorted(s.arc_lengths()) == pytest.approx(sorted(Strands.from_list([up, down]).arc_lengths()))
+    assert crossing_swap(Strands.from_list([up, down]), StitchConfig())[1] == 0
+
+
+def test_swap_candidates_match_all_pairs():
+    from strandcap.stages.tracing.stitching import swap_candidates, swap_candidates_reference
+
+    rng = np.random.default_rng(7)
+    points = rng.uniform(0, 3, (2500, 3))
+    strand_id = np.sort(rng.integers(0, 60, len(points)))
+    got = swap_candidates(points, strand_id, 0.15)
+    ref = swap_candidates_reference(points, strand_id, 0.15)
+    assert len(ref[0]) > 100
+    pairs = [set(zip(*(x.tolist() for x in found), strict=True)) for found in (got, ref)]
+    assert pairs[0] == pairs[1]
+
+
+def test_drop_isolated_removes_a_stray_short_trace_and_keeps_hair_fragments():
+    from strandcap.stages.tracing.stitching import drop_isolated
+
+    hair = _line([0, 0, 0], [10, 0, 0])
+    fragment = _line([3, 0.5, 0], [3.6, 0.5, 0])  # short, beside the hair
+    stray = _line([20, 5, 0], [20.6, 5, 0])  # short, far from every strand
+    long_far = _line([40, 0, 0], [45, 0, 0])  # far but long: a hair of its own
+    cfg = StitchConfig(isolated_length_mm=1.0, isolated_mm=1.0)
+    s, n = drop_isolated(Strands.from_list([hair, fragment, stray, long_far]), cfg)
+    assert n == 1 and s.n_strands == 3
+    assert all(np.linalg.norm(p - stray[0], axis=1).min() > 5 for p in s)
+    assert drop_isolated(Strands.from_list([hair, stray]), StitchConfig())[1] == 0  # off by default
+
+
+def test_swap_candidates_of_some_rows_are_the_pairs_that_touch_them():
+    from strandcap.stages.tracing.stitching import swap_candidates, swap_candidates_reference
+
+    rng = np.random.default_rng(8)
+    points = rng.uniform(0, 3, (2000, 3))
+    strand_id = np.sort(rng.integers(0, 50, len(points)))
+    rows = np.flatnonzero(np.isin(strand_id, [3, 17, 40]))
+    got = set(zip(*(x.tolist() for x in swap_candidates(points, strand_id, 0.15, rows)), strict=True))
+    near = set(rows.tolist())
+    every = swap_candidates_reference(points, strand_id, 0.15)
+    ref = {(a, b) for a, b in zip(*(x.tolist() for x in every), strict=True) if a in near or b in near}
+    assert len(ref) > 10 and got == ref

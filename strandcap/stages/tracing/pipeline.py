@@ -51,6 +51,7 @@ POSITIVE_FIELDS = frozenset(
         "trace.max_steps",
         "stitch.overlap_neighbours",
         "stitch.junction_window_mm",
+        "stitch.swap_window_mm",
         "smooth.spacing_mm",
     }
 )

@@ -1,5 +1,6 @@
 """Stage II.3 stitching (paper section 3.2): OverlapMerge(TipLink(JunctionCleanup(
-EnclosedPrune(strands)))), repeated until nothing changes (at most ``rounds`` times).
+EnclosedPrune(strands)))), repeated until nothing changes (at most ``rounds`` times); then
+strandcap's crossing swap and, where a preset asks, the drop of isolated short traces.
 
 EnclosedPrune removes a strand when nearly all of it runs along one longer strand: its points
 lie within ``enclosed_mm`` of that strand, with consistent tangents (< ``enclosed_deg``), in
@@ -14,6 +15,9 @@ end that meets another strand's middle where that strand kinks: the end takes th
 continuation, the kinked strand keeps its other piece. OverlapMerge fuses two strands whose ends
 run along each other (same proximity, tangent and
 monotonicity tests), keeping the longer strand plus the shorter one's remainder.
+The crossing swap exchanges two strands' pieces beyond a point where they touch when each
+then continues its own turning: a path that changed hairs at a shallow crossing or at a
+tangential contact of curved hairs, where no strand ends, so that no end test sees it.
 """
 
 from __future__ import annotations
@@ -64,6 +68,25 @@ class StitchConfig:
             over this length.
         junction_angle_deg: largest turn from B's end into the piece it takes.
         junction_gain_deg: A's own turn at j must exceed B's turn by at least this much.
+        swap_mm: crossing swap (strandcap's, after the rounds): where two strands touch
+            (a point of one within this of the other's line) away from their ends, their
+            pieces beyond the contact are exchanged when that continues each strand more
+            smoothly. It undoes a path that changed hairs where two hairs touch: at a shallow
+            crossing, or where two curved hairs meet tangentially (eyelashes), which no end
+            test sees because both strands go on. 0 turns it off.
+        swap_window_mm: each strand's direction and turning on either side of the contact
+            are measured over two chords of half this length.
+        swap_gain_deg: the exchange must lower the summed misprediction (the angle between
+            the chord a piece's own turning predicts and the chord the other piece starts
+            with, both ways across the contact) by at least this much.
+        swap_angle_deg: largest misprediction allowed in the exchanged strands.
+        isolated_length_mm: after the rounds, a strand shorter than this with no point of
+            another strand within ``isolated_mm`` of any of its points is dropped: a path
+            traced along one stray Gaussian (a floater, whose needle alone is up to ~0.6 mm
+            long), where a real fragment of hair lies among its neighbours' strands. Dropping
+            short traces outright instead loses the fragments TipLink joins (eyelash SC at
+            0.5 mm 0.973 against 0.984 with every trace under 0.8 mm dropped). 0: off.
+        isolated_mm: how near another strand a short strand must come to be kept.
     """
 
     link_mm: float = 1.2
@@ -81,15 +104,23 @@ class StitchConfig:
     junction_window_mm: float = 1.5
     junction_angle_deg: float = 15.0
     junction_gain_deg: float = 8.0
+    swap_mm: float = 0.06
+    swap_window_mm: float = 2.0
+    swap_gain_deg: float = 5.0
+    swap_angle_deg: float = 15.0
+    isolated_length_mm: float = 0.0
+    isolated_mm: float = 1.0
 
 
 #: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
 #: is a large part of a hair; linking over 2 mm raised the synthetic eyebrow's SC at 0.5 mm
 #: from 0.931 to 0.937 and the eyelash's from 0.978 to 0.980 (bench_tracing). Beards keep the
-#: default (longer links were not measured there).
+#: default (longer links were not measured there). Eyelashes drop isolated traces under 1 mm:
+#: stray Gaussians in the air around sparse lashes grounded into short strands (F1 at 0.5 mm
+#: 0.992 -> 0.995, SC unchanged); elsewhere it was not measured, and stubble's hairs are short.
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=2.0),
-    "eyelash": StitchConfig(link_mm=2.0),
+    "eyelash": StitchConfig(link_mm=2.0, isolated_length_mm=1.0),
     "beard": StitchConfig(),
     "mustache": StitchConfig(),
     "stubble": StitchConfig(),
@@ -638,9 +669,165 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     return Strands.concatenate([s[~busy], Strands.from_list(joined + kept)]), len(joined)
 
 
+#: crossing-swap passes after the rounds (a strand takes part in one swap per pass)
+SWAP_PASSES = 3
+
+
+def swap_candidates(
+    points: np.ndarray,  # [P, 3] candidate contact points (interior points of all strands)
+    strand_id: np.ndarray,  # [P] strand of each point
+    reach_mm: float,
+    rows: np.ndarray | None = None,  # [Q] only pairs with at least one of these points
+) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs (a, b), a < b, of points of different strands within ``reach_mm``, sorted:
+    one KD-tree pass (batched over ``rows`` where given)."""
+    if len(points) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    tree = cKDTree(points)
+    if rows is None:
+        pairs = tree.query_pairs(reach_mm, output_type="ndarray").astype(np.int64)
+    else:
+        hits = tree.query_ball_point(points[rows], reach_mm, workers=-1)
+        cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+        other = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
+        pairs = np.stack([np.repeat(np.asarray(rows, np.int64), cnt), other], 1)
+    pairs = pairs[strand_id[pairs[:, 0]] != strand_id[pairs[:, 1]]]
+    pairs.sort(axis=1)
+    pairs = np.unique(pairs, axis=0) if rows is not None else pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs[:, 0], pairs[:, 1]
+
+
+def swap_candidates_reference(points, strand_id, reach_mm) -> tuple[np.ndarray, np.ndarray]:
+    """The plain all-pairs version :func:`swap_candidates` is tested against."""
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    a, b = np.nonzero((d <= reach_mm) & (strand_id[:, None] != strand_id[None, :]))
+    keep = a < b
+    return a[keep].astype(np.int64), b[keep].astype(np.int64)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)
+
+
+def _mispredict(near_in, far_in, contact, near_out, far_out) -> np.ndarray:
+    """Degrees by which a piece arriving at ``contact`` (its points ``far_in`` -> ``near_in``
+    -> contact, one chord apart) mispredicts the piece leaving it (contact -> ``near_out`` ->
+    ``far_out``), and back: each side's last chord turned by its own last turn, against the
+    other side's first chord. Straight and evenly curved continuations score ~0."""
+    c1, c0 = _unit(contact - near_in), _unit(near_in - far_in)
+    o1, o2 = _unit(near_out - contact), _unit(far_out - near_out)
+    fwd = _unit(c1 + (c1 - c0))
+    back = _unit(o1 - (o2 - o1))
+    ang = lambda u, v: np.degrees(np.arccos(np.clip(np.sum(u * v, -1), -1.0, 1.0)))  # noqa: E731
+    return 0.5 * (ang(fwd, o1) + ang(back, c1))
+
+
+def crossing_swap(
+    s: Strands, cfg: StitchConfig, only: np.ndarray | None = None
+) -> tuple[Strands, int, np.ndarray]:
+    """One pass of the crossing swap (see :class:`StitchConfig` ``swap_*``): ``(strands,
+    number of swaps, mask [S'] of the strands it made)``. Each strand takes part in at most one
+    swap per pass, the largest gains first; ends are unchanged, so the set of strand ends and
+    their count are kept. ``only`` (mask [S]): look only at contacts of these strands (the
+    next pass needs just those of the strands the last one made)."""
+    none = np.zeros(s.n_strands, bool)
+    if cfg.swap_mm <= 0 or s.n_strands < 2:
+        return s, 0, none
+    n = s.n_strands
+    pts = s.points.astype(np.float64)
+    o = s.offsets
+    sid = np.repeat(np.arange(n), s.counts)
+    seg = polyline.segment_lengths(s.points, o)
+    seg = seg[seg > 0]
+    if not len(seg):
+        return s, 0, none
+    spacing = float(np.median(seg))
+    h = max(1, int(round(0.5 * cfg.swap_window_mm / spacing)))
+    local = np.arange(len(pts)) - o[:-1][sid]
+    interior = (local >= 2 * h) & (s.counts[sid] - 1 - local >= 2 * h)
+    cand = np.flatnonzero(interior)
+    if len(cand) < 2:
+        return s, 0, none
+    rows = None if only is None else np.flatnonzero(only[sid[cand]])
+    if rows is not None and not len(rows):
+        return s, 0, none
+    # points of two touching polylines lie within half a spacing along them of each other
+    a, b = swap_candidates(pts[cand], sid[cand], np.hypot(cfg.swap_mm, 0.5 * spacing), rows)
+    a, b = cand[a], cand[b]
+    if not len(a):
+        return s, 0, none
+    ta = _unit(pts[a + 1] - pts[a - 1])
+    tb = _unit(pts[b + 1] - pts[b - 1])
+    off = pts[b] - pts[a]
+    lateral = np.linalg.norm(np.cross(off, ta), axis=1)
+    ok = lateral <= cfg.swap_mm
+    a, b, ta, tb, off = a[ok], b[ok], ta[ok], tb[ok], off[ok]
+    if not len(a):
+        return s, 0, none
+    # one contact per strand pair: its closest point pair
+    dist = np.linalg.norm(off, axis=1)
+    order = np.lexsort((dist, sid[b], sid[a]))
+    a, b, ta, tb = a[order], b[order], ta[order], tb[order]
+    first = np.ones(len(a), bool)
+    first[1:] = (sid[a][1:] != sid[a][:-1]) | (sid[b][1:] != sid[b][:-1])
+    a, b, ta, tb = a[first], b[first], ta[first], tb[first]
+    sign = np.where(np.sum(ta * tb, 1) >= 0, 1, -1)  # walk B the way A runs
+    contact = 0.5 * (pts[a] + pts[b])
+    a_in, a_in2, a_out, a_out2 = pts[a - h], pts[a - 2 * h], pts[a + h], pts[a + 2 * h]
+    b_in, b_in2 = pts[b - sign * h], pts[b - 2 * sign * h]
+    b_out, b_out2 = pts[b + sign * h], pts[b + 2 * sign * h]
+    keep = _mispredict(a_in, a_in2, contact, a_out, a_out2) + _mispredict(b_in, b_in2, contact, b_out, b_out2)
+    cross_ab = _mispredict(a_in, a_in2, contact, b_out, b_out2)
+    cross_ba = _mispredict(b_in, b_in2, contact, a_out, a_out2)
+    gain = keep - (cross_ab + cross_ba)
+    good = (gain >= cfg.swap_gain_deg) & (np.maximum(cross_ab, cross_ba) <= cfg.swap_angle_deg)
+    a, b, sign, gain = a[good], b[good], sign[good], gain[good]
+    if not len(a):
+        return s, 0, none
+    busy = np.zeros(n, bool)
+    new = []
+    for k in np.lexsort((b, a, -gain)).tolist():
+        sa, sb = int(sid[a[k]]), int(sid[b[k]])
+        if busy[sa] or busy[sb]:
+            continue
+        busy[sa] = busy[sb] = True
+        pa, pb = s.strand(sa), s.strand(sb)
+        i, j = int(a[k] - o[sa]), int(b[k] - o[sb])
+        if sign[k] > 0:
+            b_before, b_after = pb[: j + 1], pb[j + 1 :]
+        else:  # B runs against A: its piece before the contact (in A's direction) is its tail
+            b_before, b_after = pb[j:][::-1], pb[:j][::-1]
+        new.append(np.concatenate(_fill_gaps([pa[: i + 1], b_after], spacing)))
+        new.append(np.concatenate(_fill_gaps([b_before, pa[i + 1 :]], spacing)))
+    made = np.r_[np.zeros(int((~busy).sum()), bool), np.ones(len(new), bool)]
+    return Strands.concatenate([s[~busy], Strands.from_list(new)]), len(new) // 2, made
+
+
+def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """Drop strands shorter than ``cfg.isolated_length_mm`` with no point of another strand
+    within ``cfg.isolated_mm``: ``(strands, number dropped)``."""
+    if cfg.isolated_length_mm <= 0 or s.n_strands < 2:
+        return s, 0
+    short = np.flatnonzero(s.arc_lengths() < cfg.isolated_length_mm)
+    if not len(short):
+        return s, 0
+    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    tree = cKDTree(s.points)
+    rows = np.concatenate([np.arange(s.offsets[k], s.offsets[k + 1]) for k in short])
+    hits = tree.query_ball_point(s.points[rows], cfg.isolated_mm, workers=-1)
+    near = np.zeros(s.n_strands, bool)
+    for r, h in zip(rows.tolist(), hits, strict=True):
+        if len(h) and np.any(sid[h] != sid[r]):
+            near[sid[r]] = True
+    drop = np.zeros(s.n_strands, bool)
+    drop[short] = ~near[short]
+    return (s[~drop], int(drop.sum())) if drop.any() else (s, 0)
+
+
 def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
     """OverlapMerge(TipLink(JunctionCleanup(EnclosedPrune(strands)))), repeated until nothing
-    changes or ``cfg.rounds`` rounds have run (paper: 30)."""
+    changes or ``cfg.rounds`` rounds have run (paper: 30); then up to :data:`SWAP_PASSES`
+    crossing-swap passes and :func:`drop_isolated`."""
     cfg = cfg or StitchConfig()
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg)
@@ -651,4 +838,10 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
         # a fourth round (+20% time) that changed F1 / SC by nothing
         if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
+    made = None
+    for _ in range(SWAP_PASSES):
+        s, swaps, made = crossing_swap(s, cfg, made)
+        if not swaps:
+            break
+    s, _ = drop_isolated(s, cfg)
     return s
