@@ -103,6 +103,21 @@ def test_completion_matches_the_per_step_reference():
     np.testing.assert_allclose(q.closest(fast.roots).distance, 0.0, atol=1e-3)
 
 
+def test_completion_snaps_paths_that_end_beside_the_skin_and_matches_the_reference():
+    """With snap_mm, a grown path that runs out of d_max within snap_mm of the skin is rooted
+    at the closest mesh point instead of being dropped; the fast and per-step versions agree."""
+    rng = np.random.default_rng(3)
+    mesh, q, s = _fan_on_sphere(rng)
+    dropped_plain = complete_flying(s, mesh, q, CompletionConfig(max_grow_mm=5.0))[1]
+    cfg = CompletionConfig(max_grow_mm=5.0, snap_mm=1.0)
+    fast, dropped = complete_flying(s, mesh, q, cfg)
+    ref, dropped_ref = complete_flying_reference(s, mesh, q, cfg)
+    assert dropped == dropped_ref and dropped < dropped_plain
+    assert fast.n_strands == ref.n_strands and fast.allclose(ref, atol=1e-3)
+    assert fast.grounded.all()
+    np.testing.assert_allclose(q.closest(fast.roots).distance, 0.0, atol=1e-3)
+
+
 def _on_sphere(xy, lift=0.2):
     """Points over the front of a radius-100 sphere at frontal coordinates ``xy (n, 2)``."""
     xy = np.asarray(xy, np.float64)

@@ -33,6 +33,11 @@ class CompletionConfig:
             (beyond the paper; 0 turns it off). Tracing breaks strands at crossings and gaps
             wider than TipLink bridges, and the outer piece is then a flying strand.
         reconnect_deg: largest bend across a reconnection.
+        snap_mm: a grown path that does not cross the mesh but ends within this of it is
+            rooted at the mesh point closest to its end (beyond the paper, which drops it; 0,
+            the default, drops it). The followed neighbour's root runs along a thin edge such
+            as the lid margin, so its translated copy can pass beside the skin instead of into
+            it; the eyelash preset uses 0.8 mm, its proximity radius.
         enabled: False keeps flying strands ungrounded instead of completing or dropping them.
     """
 
@@ -41,6 +46,7 @@ class CompletionConfig:
     max_grow_mm: float = 8.0
     reconnect_mm: float = 3.0
     reconnect_deg: float = 30.0
+    snap_mm: float = 0.0
     enabled: bool = True
 
 
@@ -362,11 +368,25 @@ def complete_flying(
     first = np.full(len(p0), np.iinfo(np.int64).max)
     np.minimum.at(first, seg_cand[hits], seg_rank[hits])
     done = has & (first < np.iinfo(np.int64).max)
-    # the winning segment of each completed strand
+    snapped = np.zeros(len(p0), bool)
+    if cfg.snap_mm > 0 and (has & ~done).any():
+        miss = np.flatnonzero(has & ~done)
+        near = query.closest(last[miss])
+        ok = near.distance <= cfg.snap_mm
+        snapped[miss[ok]] = True
+        first[miss[ok]] = n_path[miss[ok]]  # the whole path, then the snapped root
+        snap_root, snap_face, snap_bary = near.points[ok], near.faces[ok], near.bary[ok]
+    # the winning segment of each completed strand (snapped ones: their extension, unused)
+    done |= snapped
     order = np.lexsort((seg_rank, seg_cand))
     seg_start = np.searchsorted(seg_cand[order], np.arange(len(p0)))
     win = order[seg_start[done] + first[done]]
-    root = seg_o[win] + (t_hit[win] / np.maximum(seg_len[win], 1e-12))[:, None] * seg_d[win]
+    t_win = np.where(np.isfinite(t_hit[win]), t_hit[win], 0.0)  # inf only where snapped
+    root = seg_o[win] + (t_win / np.maximum(seg_len[win], 1e-12))[:, None] * seg_d[win]
+    f_root, b_root = f_hit[win], b_hit[win]
+    if snapped.any():
+        at = snapped[done]
+        root[at], f_root[at], b_root[at] = snap_root, snap_face, snap_bary
     # new points per completed strand: root, then path[first-1], ..., path[0]
     n_new = np.zeros(len(p0), np.int64)
     n_new[done] = first[done] + 1
@@ -380,9 +400,7 @@ def complete_flying(
     padded = np.concatenate([path, np.zeros((1, 3))])  # src of rel == 0 may point past the end
     extra = np.where((rel == 0)[:, None], np.repeat(root, n_new, axis=0), padded[np.clip(src, 0, len(path))])
     out = prepend_points(fly, extra, n_new)
-    face = f_hit[win]
-    bary = b_hit[win]
-    out = _set_roots(out, np.ones(out.n_strands, bool), face, bary, mesh)
+    out = _set_roots(out, np.ones(out.n_strands, bool), f_root, b_root, mesh)
     return Strands.concatenate([trusted, out]), int(n_flying - done.sum())
 
 
@@ -435,6 +453,10 @@ def complete_flying_reference(
             t, f, b = query.cast(p[None], d[None])
             if t[0] <= budget:
                 hit = (p + t[0] * d, f[0], b[0])
+        if hit is None and cfg.snap_mm > 0:  # ends beside the skin: root at its closest point
+            near = query.closest(p[None])
+            if near.distance[0] <= cfg.snap_mm:
+                hit = (near.points[0], near.faces[0], near.bary[0])
         if hit is None:
             continue
         pts = np.concatenate([[hit[0]], grown[::-1], fly.strand(i)])

@@ -34,7 +34,8 @@ class EyelashGroundingConfig:
         vote_fraction: share of votes that decides (paper: 0.6, as for beards).
         completion: step III.3 (search 2 mm, d_max 6 mm: lash pieces broken off their base sit
             up to a lash length from the lid; measured on the synthetic lashes, F1 at 0.2 mm
-            0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm).
+            0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm; snap 0.8 mm, the proximity radius:
+            paths copied from a lash rooted on the lid margin's edge can pass beside it).
     """
 
     surface_mm: float = 0.8
@@ -42,7 +43,7 @@ class EyelashGroundingConfig:
     vote_radius_mm: float = 2.0
     vote_fraction: float = 0.6
     completion: CompletionConfig = field(
-        default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0)
+        default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0, snap_mm=0.8)
     )
 
 
