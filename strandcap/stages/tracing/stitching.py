@@ -812,13 +812,15 @@ def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(short):
         return s, 0
     sid = np.repeat(np.arange(s.n_strands), s.counts)
-    tree = cKDTree(s.points)
-    rows = np.concatenate([np.arange(s.offsets[k], s.offsets[k + 1]) for k in short])
-    hits = tree.query_ball_point(s.points[rows], cfg.isolated_mm, workers=-1)
+    is_short = np.zeros(s.n_strands, bool)
+    is_short[short] = True
+    rows = np.flatnonzero(is_short[sid])
+    hits = cKDTree(s.points).query_ball_point(s.points[rows], cfg.isolated_mm, workers=-1)
+    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    other = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
+    own = np.repeat(sid[rows], cnt)
     near = np.zeros(s.n_strands, bool)
-    for r, h in zip(rows.tolist(), hits, strict=True):
-        if len(h) and np.any(sid[h] != sid[r]):
-            near[sid[r]] = True
+    near[own[sid[other] != own]] = True
     drop = np.zeros(s.n_strands, bool)
     drop[short] = ~near[short]
     return (s[~drop], int(drop.sum())) if drop.any() else (s, 0)
