@@ -161,6 +161,15 @@ def strand_ends(s: Strands, tangent_mm: float) -> tuple[np.ndarray, np.ndarray]:
     return pos, out
 
 
+def _ball_pairs(tree: cKDTree, centers: np.ndarray, radius: float, **kw) -> tuple[np.ndarray, np.ndarray]:
+    """Every (query row, tree point) pair within ``radius``, from one batched
+    ``query_ball_point``: rows [K], points [K] (each query's hits in the tree's order)."""
+    hits = tree.query_ball_point(centers, radius, workers=-1, **kw)
+    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    rows = np.repeat(np.arange(len(hits)), cnt)
+    return rows, np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
+
+
 def link_candidates(
     pos: np.ndarray,  # [E, 3] end positions
     out: np.ndarray,  # [E, 3] outward unit tangents
@@ -190,12 +199,10 @@ def link_candidates(
     for lo in range(0, e, chunk):
         hi = min(lo + chunk, e)
         centers = pos[lo:hi] + shift * out[lo:hi]
-        hits = tree.query_ball_point(centers, radius * (1 + 1e-9) + 1e-9, workers=-1)
-        cnt = np.fromiter((len(h) for h in hits), np.int64, hi - lo)
-        if not cnt.sum():
+        a, b = _ball_pairs(tree, centers, radius * (1 + 1e-9) + 1e-9)
+        if not len(a):
             continue
-        a = np.repeat(np.arange(lo, hi), cnt)
-        b = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
+        a += lo
         # each valid pair lies in both ends' cones, so it is found from both: keep a < b
         ok = a < b
         a, b = a[ok], b[ok]
@@ -591,11 +598,7 @@ def junction_candidates(
     KD-tree query over the points."""
     if not len(pos) or not len(points):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    hits = cKDTree(points).query_ball_point(pos, junction_mm, workers=-1, return_sorted=True)
-    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-    e = np.repeat(np.arange(len(pos)), cnt)
-    j = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
-    return e, j
+    return _ball_pairs(cKDTree(points), pos, junction_mm, return_sorted=True)
 
 
 def junction_candidates_reference(pos, points, junction_mm) -> tuple[np.ndarray, np.ndarray]:
@@ -636,10 +639,8 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     e, j = e[keep], j[keep]
     if not len(e):
         return s, 0
-    ahead_pt = pts[j + m] - pts[j]
-    ahead_pt /= np.linalg.norm(ahead_pt, axis=1, keepdims=True) + 1e-12
-    behind_pt = pts[j - m] - pts[j]
-    behind_pt /= np.linalg.norm(behind_pt, axis=1, keepdims=True) + 1e-12
+    ahead_pt = _unit(pts[j + m] - pts[j])
+    behind_pt = _unit(pts[j - m] - pts[j])
     ob = out[e]
     forward = np.sum(ob * ahead_pt, 1) >= np.sum(ob * behind_pt, 1)
     taken = np.where(forward[:, None], ahead_pt, behind_pt)  # the piece of A that B would take
@@ -687,10 +688,8 @@ def swap_candidates(
     if rows is None:
         pairs = tree.query_pairs(reach_mm, output_type="ndarray").astype(np.int64)
     else:
-        hits = tree.query_ball_point(points[rows], reach_mm, workers=-1)
-        cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-        other = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
-        pairs = np.stack([np.repeat(np.asarray(rows, np.int64), cnt), other], 1)
+        q, other = _ball_pairs(tree, points[rows], reach_mm)
+        pairs = np.stack([np.asarray(rows, np.int64)[q], other], 1)
     pairs = pairs[strand_id[pairs[:, 0]] != strand_id[pairs[:, 1]]]
     pairs.sort(axis=1)
     pairs = np.unique(pairs, axis=0) if rows is not None else pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
@@ -815,10 +814,8 @@ def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     is_short = np.zeros(s.n_strands, bool)
     is_short[short] = True
     rows = np.flatnonzero(is_short[sid])
-    hits = cKDTree(s.points).query_ball_point(s.points[rows], cfg.isolated_mm, workers=-1)
-    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-    other = np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
-    own = np.repeat(sid[rows], cnt)
+    q, other = _ball_pairs(cKDTree(s.points), s.points[rows], cfg.isolated_mm)
+    own = sid[rows][q]
     near = np.zeros(s.n_strands, bool)
     near[own[sid[other] != own]] = True
     drop = np.zeros(s.n_strands, bool)
