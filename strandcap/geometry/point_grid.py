@@ -10,12 +10,25 @@ grid, cells grew to 0.68 mm there and each query scanned 40x the points it neede
 
 from __future__ import annotations
 
+import itertools
+
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
 #: Upper bound on cells of the dense grid :func:`bucket_points` (the evaluation's segment grid)
 #: and on the (i, j) columns of :class:`PointGrid`.
 MAX_CELLS = 1 << 25
+
+
+def ball_pairs(tree: cKDTree, centers: np.ndarray, radius: float, **kw) -> tuple[np.ndarray, np.ndarray]:
+    """Every (query row, tree point) pair within ``radius``, from one batched
+    ``query_ball_point``: rows [K], points [K] (each query's hits in the tree's order; ``kw``
+    goes to the query, e.g. ``return_sorted=True``)."""
+    hits = tree.query_ball_point(centers, radius, workers=-1, **kw)
+    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    rows = np.repeat(np.arange(len(hits)), cnt)
+    return rows, np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
 
 
 class PointGrid:

@@ -9,7 +9,8 @@ votes by the sign of the cosine between its root-to-tip direction and the candid
 60% decides, else a geometric fallback picks the end whose leaving direction agrees best with
 its own r. Roots within tau_c are snapped onto the mesh (the skin point becomes the first
 vertex; root_face, root_bary, root_uv set, grounded); roots farther away are completed by
-following a trusted neighbour backwards (step III.3) or dropped.
+following a trusted neighbour backwards (step III.3) or dropped. Last, strandcap's tip
+continuation (``tips.py``) carries a tip that ends on another strand's middle on along it.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from strandcap.stages.grounding.common import (
     snap_roots,
     vote_roots,
 )
+from strandcap.stages.grounding.tips import TipConfig, continue_tips
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +49,8 @@ class BeardGroundingConfig:
         use_gravity: False is the ablation (r = n: normal-only grounding).
         region: region stored on the strands (beard or mustache).
         completion: step III.3 for strands whose root is still off the skin.
+        tips: tip continuation (strandcap's, after step III.3): a strand whose tip ends on
+            another strand's middle, running into it, goes on along it (``tips.py``).
     """
 
     gravity_weight: float = 0.7
@@ -58,6 +62,7 @@ class BeardGroundingConfig:
     use_gravity: bool = True
     region: str = "beard"
     completion: CompletionConfig = field(default_factory=CompletionConfig)
+    tips: TipConfig = field(default_factory=TipConfig)
 
 
 def beard_root_ends(s: Strands, query: MeshQuery, gravity, cfg: BeardGroundingConfig):
@@ -119,11 +124,13 @@ def ground_beard(
     s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code(cfg.region), np.int8))
     s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
     out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
+    out, continued = continue_tips(out, cfg.tips)
     log.info(
-        "%s grounding: %d strands, %d completed or snapped, %d dropped",
+        "%s grounding: %d strands, %d completed or snapped, %d dropped, %d tips continued",
         cfg.region,
         out.n_strands,
         int(out.grounded.sum()),
         dropped,
+        continued,
     )
     return out

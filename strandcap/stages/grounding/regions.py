@@ -50,6 +50,7 @@ POSITIVE_FIELDS = frozenset(
         "eyelash.direction_mm",
         "eyebrow.strips",
         "beard.completion.neighbours",
+        "beard.tips.window_mm",
         "eyelash.completion.neighbours",
         "eyebrow.completion.neighbours",
     }

@@ -22,7 +22,6 @@ tangential contact of curved hairs, where no strand ends, so that no end test se
 
 from __future__ import annotations
 
-import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -31,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
-from strandcap.geometry.point_grid import PointGrid, nearest_within
+from strandcap.geometry.point_grid import PointGrid, ball_pairs, nearest_within
 
 
 @dataclass
@@ -39,7 +38,12 @@ class StitchConfig:
     """TipLink parameters (mm, degrees).
 
     Attributes:
-        link_mm: largest gap bridged between two ends (chosen: a few Euler steps).
+        link_mm: largest gap bridged between two ends. Chosen: 2 mm, twice the length of a
+            typical missing stretch of stage I (1-2 mm) plus the ends' recession. Against
+            1.2 mm (the value before 2026-12-18) on stage-I-like input: long beard SC at
+            1 mm / 90 deg 0.934 -> 0.938 (5,000 strands) and 0.898 -> 0.902 (33,500), dense
+            beard 0.980 -> 0.981, mustache and stubble unchanged (bench_tracing; the paper
+            gives no value). Coarse footprints raise it further (``adapt_to_footprint``).
         enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
             points lie (this fraction of them) within enclosed_mm of one longer strand, with
             tangents within enclosed_deg and in monotonic order along it.
@@ -89,7 +93,7 @@ class StitchConfig:
         isolated_mm: how near another strand a short strand must come to be kept.
     """
 
-    link_mm: float = 1.2
+    link_mm: float = 2.0
     angle_deg: float = 30.0
     tangent_mm: float = 0.6
     rounds: int = 30
@@ -112,15 +116,15 @@ class StitchConfig:
     isolated_mm: float = 1.0
 
 
-#: Region presets: brows and lashes are short, so a missing stretch of stage I (often 1-2 mm)
-#: is a large part of a hair; linking over 2 mm raised the synthetic eyebrow's SC at 0.5 mm
-#: from 0.931 to 0.937 and the eyelash's from 0.978 to 0.980 (bench_tracing). Beards keep the
-#: default (longer links were not measured there). Eyelashes drop isolated traces under 1 mm:
+#: Region presets: every region links over 2 mm (the default; on the brows and lashes, where a
+#: missing stretch of stage I is a large part of a hair, 2 mm against 1.2 mm raised the
+#: synthetic eyebrow's SC at 0.5 mm from 0.931 to 0.937 and the eyelash's from 0.978 to 0.980,
+#: bench_tracing). Eyelashes drop isolated traces under 1 mm:
 #: stray Gaussians in the air around sparse lashes grounded into short strands (F1 at 0.5 mm
 #: 0.992 -> 0.995, SC unchanged); elsewhere it was not measured, and stubble's hairs are short.
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(link_mm=2.0),
-    "eyelash": StitchConfig(link_mm=2.0, isolated_length_mm=1.0),
+    "eyebrow": StitchConfig(),
+    "eyelash": StitchConfig(isolated_length_mm=1.0),
     "beard": StitchConfig(),
     "mustache": StitchConfig(),
     "stubble": StitchConfig(),
@@ -161,15 +165,6 @@ def strand_ends(s: Strands, tangent_mm: float) -> tuple[np.ndarray, np.ndarray]:
     return pos, out
 
 
-def _ball_pairs(tree: cKDTree, centers: np.ndarray, radius: float, **kw) -> tuple[np.ndarray, np.ndarray]:
-    """Every (query row, tree point) pair within ``radius``, from one batched
-    ``query_ball_point``: rows [K], points [K] (each query's hits in the tree's order)."""
-    hits = tree.query_ball_point(centers, radius, workers=-1, **kw)
-    cnt = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-    rows = np.repeat(np.arange(len(hits)), cnt)
-    return rows, np.fromiter(itertools.chain.from_iterable(hits), np.int64, int(cnt.sum()))
-
-
 def link_candidates(
     pos: np.ndarray,  # [E, 3] end positions
     out: np.ndarray,  # [E, 3] outward unit tangents
@@ -199,7 +194,7 @@ def link_candidates(
     for lo in range(0, e, chunk):
         hi = min(lo + chunk, e)
         centers = pos[lo:hi] + shift * out[lo:hi]
-        a, b = _ball_pairs(tree, centers, radius * (1 + 1e-9) + 1e-9)
+        a, b = ball_pairs(tree, centers, radius * (1 + 1e-9) + 1e-9)
         if not len(a):
             continue
         a += lo
@@ -598,7 +593,7 @@ def junction_candidates(
     KD-tree query over the points."""
     if not len(pos) or not len(points):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    return _ball_pairs(cKDTree(points), pos, junction_mm, return_sorted=True)
+    return ball_pairs(cKDTree(points), pos, junction_mm, return_sorted=True)
 
 
 def junction_candidates_reference(pos, points, junction_mm) -> tuple[np.ndarray, np.ndarray]:
@@ -688,7 +683,7 @@ def swap_candidates(
     if rows is None:
         pairs = tree.query_pairs(reach_mm, output_type="ndarray").astype(np.int64)
     else:
-        q, other = _ball_pairs(tree, points[rows], reach_mm)
+        q, other = ball_pairs(tree, points[rows], reach_mm)
         pairs = np.stack([np.asarray(rows, np.int64)[q], other], 1)
     pairs = pairs[strand_id[pairs[:, 0]] != strand_id[pairs[:, 1]]]
     pairs.sort(axis=1)
@@ -814,7 +809,7 @@ def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     is_short = np.zeros(s.n_strands, bool)
     is_short[short] = True
     rows = np.flatnonzero(is_short[sid])
-    q, other = _ball_pairs(cKDTree(s.points), s.points[rows], cfg.isolated_mm)
+    q, other = ball_pairs(cKDTree(s.points), s.points[rows], cfg.isolated_mm)
     own = sid[rows][q]
     near = np.zeros(s.n_strands, bool)
     near[own[sid[other] != own]] = True
