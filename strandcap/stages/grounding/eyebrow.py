@@ -28,6 +28,7 @@ from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
 from strandcap.stages.grounding.common import CompletionConfig, complete_flying, snap_roots
+from strandcap.stages.grounding.tips import TipConfig, continue_tips
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +50,9 @@ class EyebrowGroundingConfig:
         snap_mm: roots this close to the mesh are snapped (brow hair lies on the skin; 2 mm).
         method: "projection" (the paper) or "proximity" (ablation: root = end nearer the mesh).
         completion: step III.3 for roots farther than snap_mm (d_max 3 mm).
+        tips: tip continuation (``tips.py``), off (``max_mm`` 0): on the synthetic brow's
+            stage-I-like input, whose strands already hold 1.27x the hair's length, half of
+            what it added lay on other hairs (SC at 0.5 mm +0.003, length 1.27x -> 1.38x).
     """
 
     angle_deg: float = 30.0
@@ -61,6 +65,7 @@ class EyebrowGroundingConfig:
     completion: CompletionConfig = field(
         default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=3.0)
     )
+    tips: TipConfig = field(default_factory=lambda: TipConfig(max_mm=0.0))
 
 
 def frontal_coordinates(points: np.ndarray, mesh: HeadMesh, gravity, cfg: EyebrowGroundingConfig):
@@ -152,5 +157,12 @@ def ground_eyebrow(
     s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code("eyebrow"), np.int8))
     s = snap_roots(s, mesh, q, cfg.snap_mm)
     out, dropped = complete_flying(s, mesh, q, cfg.completion)
-    log.info("eyebrow grounding (%s): %d strands, %d dropped", cfg.method, out.n_strands, dropped)
+    out, continued = continue_tips(out, cfg.tips)
+    log.info(
+        "eyebrow grounding (%s): %d strands, %d dropped, %d tips continued",
+        cfg.method,
+        out.n_strands,
+        dropped,
+        continued,
+    )
     return out

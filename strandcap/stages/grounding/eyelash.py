@@ -17,6 +17,7 @@ from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
 from strandcap.stages.grounding.common import CompletionConfig, complete_flying, snap_roots, vote_roots
+from strandcap.stages.grounding.tips import TipConfig, continue_tips
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +37,9 @@ class EyelashGroundingConfig:
             up to a lash length from the lid; measured on the synthetic lashes, F1 at 0.2 mm
             0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm; snap 0.8 mm, the proximity radius:
             paths copied from a lash rooted on the lid margin's edge can pass beside it).
+        tips: tip continuation (``tips.py``). On the synthetic lashes' stage-I-like input, SC
+            at 0.1 / 0.2 / 0.5 mm 0.941 / 0.971 / 0.988 -> 0.944 / 0.972 / 0.990, F1 at 0.1 and
+            0.2 mm -0.001, length W1 0.196 -> 0.108 mm.
     """
 
     surface_mm: float = 0.8
@@ -45,6 +49,7 @@ class EyelashGroundingConfig:
     completion: CompletionConfig = field(
         default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0, snap_mm=0.8)
     )
+    tips: TipConfig = field(default_factory=TipConfig)
 
 
 def eyelash_root_ends(s: Strands, query: MeshQuery, cfg: EyelashGroundingConfig):
@@ -84,5 +89,8 @@ def ground_eyelash(
     s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code("eyelash"), np.int8))
     s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
     out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
-    log.info("eyelash grounding: %d strands, %d dropped", out.n_strands, dropped)
+    out, continued = continue_tips(out, cfg.tips)
+    log.info(
+        "eyelash grounding: %d strands, %d dropped, %d tips continued", out.n_strands, dropped, continued
+    )
     return out

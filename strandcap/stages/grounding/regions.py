@@ -51,6 +51,8 @@ POSITIVE_FIELDS = frozenset(
         "eyebrow.strips",
         "beard.completion.neighbours",
         "beard.tips.window_mm",
+        "eyelash.tips.window_mm",
+        "eyebrow.tips.window_mm",
         "eyelash.completion.neighbours",
         "eyebrow.completion.neighbours",
     }

@@ -1,4 +1,4 @@
-"""Tip continuation (strandcap's, after the paper's step III.3, beard rule only).
+"""Tip continuation (strandcap's, after the paper's step III.3; beard and eyelash rules).
 
 Where hairs converge, stage II traces the shared stretch once: the tracer follows one hair, and
 crossing-aware suppression consumes the other's Gaussians there as redundant, so that hair's
@@ -11,8 +11,8 @@ its own root (neighbouring hairs grow to similar lengths).
 On the synthetic long beard (33,500 hairs, stage-I-like input) the traced strands held only
 86% of the hair's length; with tip continuation 92%, the length distribution's W1 error fell
 from 4.6 to 2.7 mm, and 78% of the added length lay on the extended strand's own hair
-(benchmarks/README.md). On the eyebrow, whose traces are already too long, most of it landed on
-other hairs, so the eyebrow and eyelash rules do not run it.
+(benchmarks/README.md). On the eyebrow, whose traces are already too long, half of it landed on
+other hairs, so the eyebrow rule leaves it off.
 """
 
 from __future__ import annotations
