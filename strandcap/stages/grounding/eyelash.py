@@ -37,9 +37,10 @@ class EyelashGroundingConfig:
             up to a lash length from the lid; measured on the synthetic lashes, F1 at 0.2 mm
             0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm; snap 0.8 mm, the proximity radius:
             paths copied from a lash rooted on the lid margin's edge can pass beside it).
-        tips: tip continuation (``tips.py``). On the synthetic lashes' stage-I-like input, SC
-            at 0.1 / 0.2 / 0.5 mm 0.941 / 0.971 / 0.988 -> 0.944 / 0.972 / 0.990, F1 at 0.1 and
-            0.2 mm -0.001, length W1 0.196 -> 0.108 mm.
+        tips: tip continuation (``tips.py``), reaching 0.2 mm (twice the lashes' Euler step).
+            On the synthetic lashes' stage-I-like input, SC at 0.1 / 0.2 / 0.5 mm 0.941 / 0.971
+            / 0.988 -> 0.944 / 0.973 / 0.990 with F1 unchanged; with the beards' 0.3 mm F1 fell
+            by 0.001 and with 0.5 mm by 0.004.
     """
 
     surface_mm: float = 0.8
@@ -49,7 +50,7 @@ class EyelashGroundingConfig:
     completion: CompletionConfig = field(
         default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0, snap_mm=0.8)
     )
-    tips: TipConfig = field(default_factory=TipConfig)
+    tips: TipConfig = field(default_factory=lambda: TipConfig(reach_mm=0.2))
 
 
 def eyelash_root_ends(s: Strands, query: MeshQuery, cfg: EyelashGroundingConfig):
