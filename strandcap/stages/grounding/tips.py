@@ -35,10 +35,11 @@ class TipConfig:
             hair (on the 33,500-hair long beard: SC at 1 mm / 90 deg 0.898 -> 0.901 with 10 mm,
             length W1 4.63 -> 2.68 mm).
         reach_mm: a tip continues only along a strand that passes within this of it (chosen:
-            0.3 mm, the tracing radius; 0.5 mm added hair on the wrong strands).
+            0.3 mm, the beard's tracing radius; with 0.5 mm more of the added hair lay on other
+            hairs, and the eyelash rule uses 0.2 mm).
         angle_deg: largest turn from the tip's direction into the strand it follows (chosen:
-            30 deg; the added hair's share on its own strand fell from 0.65 to 0.45 between 10
-            and 25 deg of turn).
+            30 deg; on the dense beard 20 / 30 / 40 deg gave SC at 1 mm / 90 deg 0.982 / 0.983
+            / 0.983 with 1.015x / 1.025x / 1.029x the hair's length).
         window_mm: the directions are measured over this length.
         margin_mm: the followed strand must go on at least this far beyond the meeting point.
         neighbour_root_mm: the strands rooted within this of a strand's root set its length
