@@ -87,8 +87,15 @@ TRACE_PRESETS = {
     "eyebrow": TraceConfig(
         radius_mm=0.2, angle_deg=20.0, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0
     ),
-    "beard": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
-    "mustache": TraceConfig(radius_mm=0.3, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    # beards and mustaches as fine as the brows (radius 0.2, cylinder 0.06 against 0.3 and
+    # 0.12 before 2026-12-18): the wider cylinder consumed a parallel neighbour's Gaussians as
+    # redundant, so converging hairs were traced once. On the stage-I-like dense beard SC 0.915
+    # / 0.980 / 0.982 -> 0.941 / 0.986 / 0.987 with 1.02x the hair's length (cylinder 0.04:
+    # 0.943 / 0.986 / 0.988 with 1.09x; radius 0.15 or 0.25 lost), long beard (5,000) 0.852 /
+    # 0.933 / 0.940 -> 0.881 / 0.944 / 0.951, mustache 0.867 / 0.988 / 0.989 -> 0.908 / 0.992 /
+    # 0.993 with 0.80 strands per hair instead of 0.67. Stubble keeps the default (mixed, +-0.002).
+    "beard": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "eyelash": TraceConfig(
         step_mm=0.1,

@@ -145,6 +145,12 @@ SMOOTH_PX = 6.0
 #: Beyond this footprint the adaptation stops growing: such images do not resolve strands (a
 #: pixel spans five or more hairs), and wider searches only join neighbours and cost memory.
 COARSEST_ADAPTED_FOOTPRINT_MM = 0.35
+#: Smallest suppression cylinder at coarse footprints, mm (the tracing default): stage I places a
+#: Gaussian only to within about a pixel, so the fine presets' thinner cylinders leave a hair's
+#: own scattered Gaussians to be traced again (the beard demo at 0.22 mm pixels with 0.06 mm:
+#: 2,516 strands and 23.4 m of strands for 613 hairs and 6.45 m; with 0.12 mm 1,139 and 9.6 m,
+#: F1 / SC at 1 mm / 90 deg 0.993 / 0.959; 0.11 mm gave 0.993 / 0.958 and 10.2 m).
+COARSE_CYLINDER_MM = 0.12
 
 
 def footprint_mm_per_px(g: GaussianSet, cameras: Cameras) -> float:
@@ -164,7 +170,8 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
 
     Stage I positions are only as sharp as a pixel: once a pixel spans several hairs
     (footprint above :data:`FINE_FOOTPRINT_MM`), the spatial scales grow with it (never below
-    the preset): tracing radius 1.7 px, stitch gap 10 px with end tangents over 3.4 px;
+    the preset): tracing radius 1.7 px, stitch gap 10 px with end tangents over 3.4 px; the
+    suppression cylinder is at least :data:`COARSE_CYLINDER_MM`;
     angular tolerances widen (tracing 35 deg, stitching 40 deg) and the needle test admits
     flatter Gaussians (erank 2.2). The mean-shift bandwidth grows to 0.7 px (search radius
     twice that) only when the directions are the Gaussians' own (``reoriented`` False): their
@@ -207,6 +214,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
         trace=dataclasses.replace(
             tr,
             radius_mm=max(tr.radius_mm, 1.7 * f),
+            cylinder_mm=max(tr.cylinder_mm, COARSE_CYLINDER_MM),
             angle_deg=max(tr.angle_deg, 35.0),
             bridge_mm=0.0,
             lateral_sigma_mm=0.0,
