@@ -35,8 +35,9 @@ class TipConfig:
             hair (on the 33,500-hair long beard: SC at 1 mm / 90 deg 0.898 -> 0.901 with 10 mm,
             length W1 4.63 -> 2.68 mm).
         reach_mm: a tip continues only along a strand that passes within this of it (chosen:
-            0.3 mm, the beard's tracing radius; with 0.5 mm more of the added hair lay on other
-            hairs, and the eyelash rule uses 0.2 mm).
+            0.3 mm; on the dense beard 0.2 / 0.3 / 0.4 mm gave SC at 0.5 mm / 20 deg 0.938 /
+            0.941 / 0.942 with 0.99x / 1.02x / 1.04x the hair's length, and with 0.5 mm more of
+            the added hair lay on other hairs; the eyelash rule uses 0.2 mm).
         angle_deg: largest turn from the tip's direction into the strand it follows (chosen:
             30 deg; on the dense beard 20 / 30 / 40 deg gave SC at 1 mm / 90 deg 0.982 / 0.983
             / 0.983 with 1.015x / 1.025x / 1.029x the hair's length).
