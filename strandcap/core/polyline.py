@@ -134,6 +134,11 @@ def resample_spacing(
     return out, new_offsets
 
 
+def unit(v: np.ndarray) -> np.ndarray:
+    """``v (..., 3)`` scaled to unit length along the last axis (zero vectors stay ~0)."""
+    return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)
+
+
 def tangents(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Unit tangent at every point ``(P, 3)``, pointing from root toward tip.
 

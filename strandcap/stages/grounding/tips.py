@@ -72,10 +72,6 @@ def _index_at(arc, offsets, strand, target, side="left", end=0) -> np.ndarray:
     return np.clip(i, offsets[strand], offsets[strand + 1] - 1 + end)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)
-
-
 def length_budget(s: Strands, radius_mm: float) -> np.ndarray:
     """``(S,)`` median length (mm) of the strands whose roots lie within ``radius_mm`` of each
     strand's root, itself included."""
@@ -91,9 +87,10 @@ def length_budget(s: Strands, radius_mm: float) -> np.ndarray:
 
 
 def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The strand each tip continues along: ``(strands [K], meeting point [K] (index into
-    s.points), continuation length [K] mm)``, one per extended strand."""
-    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    """The continuation of each extended strand: ``(strands [K], meeting point [K], stop [K])``;
+    strand ``k`` gains the followed strand's points ``meeting + 1 .. stop - 1`` (indices into
+    ``s.points``; none where the budget is under one of its steps)."""
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
     n = s.n_strands
     if cfg.max_mm <= 0 or n < 2:
         return empty
@@ -105,14 +102,14 @@ def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, 
     tips = o[1:] - 1
     back = _index_at(arc, o, np.arange(n), length - cfg.window_mm)
     back = np.minimum(back, np.maximum(tips - 1, o[:-1]))
-    out = _unit(pts[tips] - pts[back])  # the tip's direction, root to tip
+    out = polyline.unit(pts[tips] - pts[back])  # the tip's direction, root to tip
     k, j = ball_pairs(cKDTree(pts), pts[tips], cfg.reach_mm)
     other = sid[j]
     keep = (other != k) & (length[other] - arc[j] >= cfg.margin_mm) & (s.counts[k] >= 2)
     keep &= np.sum((pts[j] - pts[tips[k]]) * out[k], 1) >= 0.0  # in front of the tip
     k, j, other = k[keep], j[keep], other[keep]
     ahead = _index_at(arc, o, other, arc[j] + cfg.window_mm)
-    turn = np.degrees(np.arccos(np.clip(np.sum(out[k] * _unit(pts[ahead] - pts[j]), 1), -1.0, 1.0)))
+    turn = np.degrees(np.arccos(np.clip(np.sum(out[k] * polyline.unit(pts[ahead] - pts[j]), 1), -1.0, 1.0)))
     good = turn <= cfg.angle_deg
     k, j, turn = k[good], j[good], turn[good]
     if not len(k):
@@ -123,19 +120,19 @@ def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, 
     k, j = k[lead], j[lead]
     budget = np.minimum(cfg.max_mm, length_budget(s, cfg.neighbour_root_mm)[k] - length[k])
     take = budget > 1e-9
-    return k[take], j[take], budget[take]
+    k, j = k[take], j[take]
+    stop = _index_at(arc, o, sid[j], arc[j] + budget[take], side="right", end=1)
+    return k, j, stop
 
 
 def continue_tips(s: Strands, cfg: TipConfig) -> tuple[Strands, int]:
     """Root-first strands ``s`` with their tips continued (see the module docstring):
     ``(strands, number continued)``. The added points are copies of the followed strand's
     (widths and colours too); roots and their mesh attributes stay as they are."""
-    k, j, budget = tip_candidates(s, cfg)
+    k, j, stop = tip_candidates(s, cfg)
     if not len(k):
         return s, 0
     o = s.offsets
-    arc = polyline.cumulative_arc_length(s.points, o)
-    stop = _index_at(arc, o, polyline.strand_index(o)[j], arc[j] + budget, side="right", end=1)
     extra = np.zeros(s.n_strands, np.int64)
     extra[k] = np.maximum(stop - (j + 1), 0)
     start = np.zeros(s.n_strands, np.int64)
@@ -168,7 +165,7 @@ def continue_tips_reference(s: Strands, cfg: TipConfig) -> Strands:
         best = None
         if len(p) >= 2 and room > 1e-9:
             i = min(max(int(np.searchsorted(a, a[-1] - cfg.window_mm)), 0), len(p) - 2)
-            out = _unit(p[-1] - p[i])
+            out = polyline.unit(p[-1] - p[i])
             for q, (pq, aq) in enumerate(zip(polys, arcs, strict=True)):
                 if q == b:
                     continue
@@ -178,7 +175,8 @@ def continue_tips_reference(s: Strands, cfg: TipConfig) -> Strands:
                     if np.dot(pq[jj] - p[-1], out) < 0:
                         continue
                     ahead = min(int(np.searchsorted(aq, aq[jj] + cfg.window_mm)), len(pq) - 1)
-                    turn = np.degrees(np.arccos(np.clip(np.dot(out, _unit(pq[ahead] - pq[jj])), -1, 1)))
+                    follow = polyline.unit(pq[ahead] - pq[jj])
+                    turn = np.degrees(np.arccos(np.clip(np.dot(out, follow), -1, 1)))
                     if turn <= cfg.angle_deg and (best is None or turn < best[0]):
                         best = (turn, q, jj)
         if best is not None:

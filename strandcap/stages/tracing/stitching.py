@@ -634,8 +634,8 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     e, j = e[keep], j[keep]
     if not len(e):
         return s, 0
-    ahead_pt = _unit(pts[j + m] - pts[j])
-    behind_pt = _unit(pts[j - m] - pts[j])
+    ahead_pt = polyline.unit(pts[j + m] - pts[j])
+    behind_pt = polyline.unit(pts[j - m] - pts[j])
     ob = out[e]
     forward = np.sum(ob * ahead_pt, 1) >= np.sum(ob * behind_pt, 1)
     taken = np.where(forward[:, None], ahead_pt, behind_pt)  # the piece of A that B would take
@@ -699,19 +699,15 @@ def swap_candidates_reference(points, strand_id, reach_mm) -> tuple[np.ndarray, 
     return a[keep].astype(np.int64), b[keep].astype(np.int64)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)
-
-
 def _mispredict(near_in, far_in, contact, near_out, far_out) -> np.ndarray:
     """Degrees by which a piece arriving at ``contact`` (its points ``far_in`` -> ``near_in``
     -> contact, one chord apart) mispredicts the piece leaving it (contact -> ``near_out`` ->
     ``far_out``), and back: each side's last chord turned by its own last turn, against the
     other side's first chord. Straight and evenly curved continuations score ~0."""
-    c1, c0 = _unit(contact - near_in), _unit(near_in - far_in)
-    o1, o2 = _unit(near_out - contact), _unit(far_out - near_out)
-    fwd = _unit(c1 + (c1 - c0))
-    back = _unit(o1 - (o2 - o1))
+    c1, c0 = polyline.unit(contact - near_in), polyline.unit(near_in - far_in)
+    o1, o2 = polyline.unit(near_out - contact), polyline.unit(far_out - near_out)
+    fwd = polyline.unit(c1 + (c1 - c0))
+    back = polyline.unit(o1 - (o2 - o1))
     ang = lambda u, v: np.degrees(np.arccos(np.clip(np.sum(u * v, -1), -1.0, 1.0)))  # noqa: E731
     return 0.5 * (ang(fwd, o1) + ang(back, c1))
 
@@ -730,7 +726,7 @@ def crossing_swap(
     n = s.n_strands
     pts = s.points.astype(np.float64)
     o = s.offsets
-    sid = np.repeat(np.arange(n), s.counts)
+    sid = polyline.strand_index(o)
     seg = polyline.segment_lengths(s.points, o)
     seg = seg[seg > 0]
     if not len(seg):
@@ -750,8 +746,8 @@ def crossing_swap(
     a, b = cand[a], cand[b]
     if not len(a):
         return s, 0, none
-    ta = _unit(pts[a + 1] - pts[a - 1])
-    tb = _unit(pts[b + 1] - pts[b - 1])
+    ta = polyline.unit(pts[a + 1] - pts[a - 1])
+    tb = polyline.unit(pts[b + 1] - pts[b - 1])
     off = pts[b] - pts[a]
     lateral = np.linalg.norm(np.cross(off, ta), axis=1)
     ok = lateral <= cfg.swap_mm
@@ -805,7 +801,7 @@ def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     short = np.flatnonzero(s.arc_lengths() < cfg.isolated_length_mm)
     if not len(short):
         return s, 0
-    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    sid = polyline.strand_index(s.offsets)
     is_short = np.zeros(s.n_strands, bool)
     is_short[short] = True
     rows = np.flatnonzero(is_short[sid])
