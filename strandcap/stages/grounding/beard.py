@@ -116,6 +116,7 @@ def ground_beard(
         query: a prebuilt MeshQuery of ``mesh`` (built if None).
     """
     cfg = cfg or BeardGroundingConfig()
+    n_in = s.n_strands
     s = s[s.counts >= 2]
     if s.n_strands == 0:
         return s
@@ -125,12 +126,16 @@ def ground_beard(
     s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
     out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
     out, continued = continue_tips(out, cfg.tips)
+    single = n_in - s.n_strands
     log.info(
-        "%s grounding: %d strands, %d completed or snapped, %d dropped, %d tips continued",
+        "%s grounding: %d of %d strands kept (%d dropped without a root, %d joined to another, "
+        "%d of one point), %d tips continued",
         cfg.region,
         out.n_strands,
-        int(out.grounded.sum()),
+        n_in,
         dropped,
+        s.n_strands - dropped - out.n_strands,
+        single,
         continued,
     )
     return out
