@@ -28,7 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
-from strandcap.eval import evaluate  # noqa: E402
+from strandcap.eval import evaluate, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
     BeardGroundingConfig,
@@ -76,6 +76,18 @@ def fmt_roots(ev) -> str:
     return " / ".join(f"{x.root_accuracy:.3f}" for x in ev.scores)
 
 
+def sc_losses(pred, gt, hair, top: int = 3) -> tuple[str, list]:
+    """Where SC is lost at the loosest threshold: the ``top`` categories as text, and the whole
+    breakdown (``strandcap.eval.sc_breakdown``) for the JSON record."""
+    rows = sc_breakdown(pred, gt, region=hair)
+    last = rows[-1]
+    worst = sorted(last.loss.items(), key=lambda kv: -kv[1])[:top]
+    text = "; SC lost at the loosest threshold (GT strands): " + ", ".join(
+        f"{name} {value:.1f}" for name, value in worst if value > 0
+    )
+    return text, [r.to_dict() for r in rows]
+
+
 def pipeline(g, skin, q, hair, tracing=None, grounding=None):
     """Stage II + III; returns strands and per-step seconds."""
     steps = {}
@@ -98,17 +110,19 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
     paper = PAPER[hair if hair in PAPER else "beard"]
     ok_f1_sc = all(x.f1 >= paper[2 * i] and x.sc >= paper[2 * i + 1] for i, x in enumerate(ev.scores))
     ok_root = min(x.root_accuracy for x in ev.scores) >= ROOT_GOAL[hair]
+    losses, breakdown = sc_losses(s, gt, hair)
     return {
         "benchmark": f"{groom}{' (noise-free)' if noise is NOISE_FREE else ''}: {len(g)} Gaussians -> "
         f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
         f"{gt.arc_lengths().sum() / 1e3:.2f} m), {100 * s.grounded.mean():.0f}% rooted; "
         + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
-        "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}",
+        "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + losses,
         "goal": "paper "
         + " / ".join(f"{paper[i]:.3f}, {paper[i + 1]:.3f}" for i in (0, 2, 4))
         + f"; root >= {ROOT_GOAL[hair]}",
         "ok": ok_f1_sc and ok_root,
         "evaluation": ev.to_dict(),
+        "sc_breakdown": breakdown,
         "seconds": steps,
     }
 

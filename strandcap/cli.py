@@ -862,6 +862,14 @@ def eval_cmd(
         str, typer.Option(help="Threshold preset: eyebrow, eyelash, mustache, stubble, beard.")
     ] = "beard",
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the scores as JSON here.")] = None,
+    explain: Annotated[
+        bool,
+        typer.Option(
+            "--explain",
+            help="Also show where SC is lost: each GT strand's stretches its best strand misses, "
+            "at the root, the tip or inside, and whether other strands cover them.",
+        ),
+    ] = False,
 ):
     """Score predicted strands against ground truth: precision, recall, F1, SC, root accuracy."""
 
@@ -878,8 +886,16 @@ def eval_cmd(
         t = time.perf_counter()
         ev = evaluate(p, g, region=region)
         typer.echo(format_table(ev, f"{pred} vs {gt} ({region}, {time.perf_counter() - t:.1f} s)"))
+        record = ev.to_dict()
+        if explain:
+            from strandcap.eval.breakdown import format_breakdown, sc_breakdown
+
+            rows = sc_breakdown(p, g, region=region)
+            typer.echo("")
+            typer.echo(format_breakdown(rows))
+            record["sc_breakdown"] = [r.to_dict() for r in rows]
         if json_out:
-            write_text_atomic(json_out, json.dumps(ev.to_dict(), indent=1))
+            write_text_atomic(json_out, json.dumps(record, indent=1))
 
     _guard(run)
 

@@ -170,8 +170,13 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
 
     assert set(rec["timings_s"]) == {*TRACE_STEPS, "ground", "smooth"}
     assert rec["trace_preset"]["radius_mm"] == 0.2  # the eyebrow preset
-    r = run("eval", out, d / "gt.npz", "--region", "eyebrow")
+    r = run("eval", out, d / "gt.npz", "--region", "eyebrow", "--explain", "--json", d / "eval.json")
     assert r.returncode == 0, r.stderr
+    assert "tip: best strand" in r.stdout
+    rec = json.loads((d / "eval.json").read_text())
+    for score, part in zip(rec["scores"], rec["sc_breakdown"], strict=True):
+        assert part["sc"] == pytest.approx(score["sc"])  # the breakdown accounts for all of SC
+        assert sum(part["loss"].values()) == pytest.approx(part["n_gt"] * (1 - part["sc"]))
     # the same run again refuses to overwrite; bad inputs are one sentence, no output
     r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", out)
     assert r.returncode == 1 and "already exists" in r.stderr

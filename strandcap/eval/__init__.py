@@ -1,8 +1,19 @@
-"""Metrics (F1, strand consistency, root accuracy, count and length) and benchmark tables.
+"""Metrics (F1, strand consistency, root accuracy, count and length), where SC is lost, and
+benchmark tables.
 
 Never imports ``strandcap.stages``: the judge does not depend on the method it judges.
 """
 
+from strandcap.eval.breakdown import SCBreakdown, format_breakdown, sc_breakdown
 from strandcap.eval.metrics import THRESHOLDS, Evaluation, ThresholdScore, evaluate, format_table
 
-__all__ = ["THRESHOLDS", "Evaluation", "ThresholdScore", "evaluate", "format_table"]
+__all__ = [
+    "THRESHOLDS",
+    "Evaluation",
+    "SCBreakdown",
+    "ThresholdScore",
+    "evaluate",
+    "format_breakdown",
+    "format_table",
+    "sc_breakdown",
+]

@@ -195,6 +195,26 @@ def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float) -> list[Th
     return scores
 
 
+def match_ground_truth(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
+    """The GT side of one threshold's matching, for diagnostics (``strandcap.eval.breakdown``).
+
+    Returns ``(samples, matched, best)``: the GT resampled at ``spacing`` (``points (P, 3)``,
+    ``tangents (P, 3)``, ``offsets (S + 1,)`` attributes), whether each sample matches any
+    predicted strand ``(P,)`` bool, and each GT strand's best-matching predicted strand ``(S,)``
+    (-1 where none), exactly as :func:`evaluate` finds them.
+    """
+    ps, gs = _Samples(pred, spacing), _Samples(gt, spacing)
+    d_arr, a_arr = np.array([float(distance_mm)]), np.array([float(angle_deg)])
+    matched = np.zeros((1, len(gs.points)), bool)
+    best = np.full((1, gs.n_strands), -1, np.int64)
+    best_count = np.zeros((1, gs.n_strands), np.int64)
+    forward = np.zeros((1, gs.n_strands), bool)
+    judged = np.zeros((1, gs.n_strands), bool)
+    if len(ps.seg_a) and len(gs.points):
+        _run(gs, ps, float(distance_mm), d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
+    return gs, matched[0], best[0]
+
+
 def _thresholds(thresholds, region):
     if thresholds is None:
         if region not in THRESHOLDS:

@@ -1,0 +1,240 @@
+"""Where strand consistency is lost: each GT strand's uncovered stretches, sorted by cause.
+
+SC credits each GT strand with the fraction of it that its single best-matching predicted
+strand covers. The rest is lost in stretches. This module finds every maximal stretch of a GT
+strand that its best strand does not cover, and files it by three questions:
+
+- **where** it lies: at the GT strand's *root* end, at its *tip* end, or in the *interior*
+  (the best strand leaves the hair and comes back);
+- **why** the best strand stops covering it (root and tip stretches only): the strand *ends*
+  there (one of its ends lies within ``1.5 d + 0.5`` mm of the last covered point), or it
+  *leaves*, running on along something else;
+- **what** covers the stretch instead: *others* (most of its points match some other predicted
+  strand: the hair is there, split between strands) or *nothing* (missing from the prediction).
+
+GT strands that no predicted strand matches are ``unmatched``. Losses are in GT-strand
+equivalents (a stretch of k of a strand's n samples counts k / n), so they sum to
+``n_gt * (1 - sc)``, and ``sc`` here matches :func:`strandcap.eval.evaluate`'s.
+
+A sample is covered by its best strand where some segment of that strand lies within ``d``
+with its tangent there within ``a``: the evaluator's own test and samples, with candidate
+segments found by a 4-D KD-tree over their midpoints (its fourth coordinate keeps strands
+apart). The best strand itself, and whether any strand matches, come from the evaluator.
+``breakdown_reference`` is the plain per-strand version the tests compare it with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from strandcap.core import Strands
+from strandcap.eval._kernels import pair_geometry_reference
+from strandcap.eval.metrics import THRESHOLDS, _Samples, match_ground_truth
+
+#: every category, in report order
+_COVER = ("others cover it", "nothing covers it")
+CATEGORIES = tuple(
+    [
+        f"{side}: best strand {why}, {cover}"
+        for side in ("root", "tip")
+        for why in ("ends", "leaves")
+        for cover in _COVER
+    ]
+    + [f"interior: best strand leaves and returns, {cover}" for cover in _COVER]
+    + ["unmatched"]
+)
+
+
+@dataclass
+class SCBreakdown:
+    """Strand consistency at one threshold and where its loss lies.
+
+    Attributes:
+        distance_mm, angle_deg: the threshold.
+        n_gt: number of GT strands.
+        sc: mean fraction of a GT strand covered by its best strand (as ``evaluate``).
+        loss: GT-strand equivalents lost per category (``CATEGORIES``); sums to
+            ``n_gt * (1 - sc)``.
+        places: number of stretches per category (GT strands, for ``unmatched``).
+    """
+
+    distance_mm: float
+    angle_deg: float
+    n_gt: int
+    sc: float
+    loss: dict[str, float]
+    places: dict[str, int]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _best_covers(
+    gs, best: np.ndarray, pred: Strands, d: float, a: float, spacing: float, k: int = 64, chunk: int = 200_000
+) -> np.ndarray:
+    """``(P,)`` bool: GT sample covered by its strand's best predicted strand: some segment of
+    it within ``d`` whose tangent there is within ``a`` (the evaluator's test, on the evaluator's
+    samples of that strand; candidates: the ``k`` segments with the nearest midpoints)."""
+    covered = np.zeros(len(gs.points), bool)
+    gsid = np.repeat(np.arange(len(best)), np.diff(gs.offsets))
+    want = best[gsid]
+    rows = np.flatnonzero(want >= 0)
+    ps = _Samples(pred, spacing)
+    if not len(rows) or not len(ps.seg_a):
+        return covered
+    mid = 0.5 * (ps.seg_a + ps.seg_b)
+    # a fourth coordinate farther apart per strand than any two points: near = on that strand
+    sep = 10.0 * (float(np.ptp(np.vstack([mid, gs.points]), axis=0).max()) + 1.0)
+    tree = cKDTree(np.column_stack([mid, ps.seg_strand * sep]))
+    # a segment within d has its midpoint within d + half its length
+    reach = d + 0.5 * float(np.linalg.norm(ps.seg_b - ps.seg_a, axis=1).max()) + 1e-9
+    for lo in range(0, len(rows), chunk):
+        r = rows[lo : lo + chunk]
+        dist, idx = tree.query(
+            np.column_stack([gs.points[r], want[r] * sep]),
+            k=min(k, len(mid)),
+            distance_upper_bound=reach,
+            workers=-1,
+        )
+        dist, idx = dist.reshape(len(r), -1), idx.reshape(len(r), -1)
+        i, j = np.nonzero(np.isfinite(dist))
+        dd, _, ang = pair_geometry_reference(
+            gs.points, gs.tangents, ps.seg_a, ps.seg_b, ps.seg_ta, ps.seg_tb, r[i], idx[i, j]
+        )
+        ok = (dd <= d) & (ang <= a + 1e-9)
+        covered[r[i[ok]]] = True
+    return covered
+
+
+def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
+    """Per uncovered stretch: (category index, loss)."""
+    counts = np.diff(gs.offsets)
+    s = len(counts)
+    gsid = np.repeat(np.arange(s), counts)
+    pos = np.arange(len(gsid)) - gs.offsets[:-1][gsid]
+    un = ~covered
+    # stretch starts/ends: uncovered runs that do not cross strand boundaries
+    start = un & ((pos == 0) | np.r_[True, ~un[:-1]])
+    end = un & ((pos == counts[gsid] - 1) | np.r_[~un[1:], True])
+    a, b = np.flatnonzero(start), np.flatnonzero(end)  # inclusive, paired in order
+    g = gsid[a]
+    at_root = pos[a] == 0
+    at_tip = pos[b] == counts[g] - 1
+    whole = at_root & at_tip
+    run_len = b - a + 1
+    loss = run_len / counts[g]
+    # others: most of the stretch matches some predicted strand
+    cm = np.r_[0, np.cumsum(matched & un)]
+    others = (cm[b + 1] - cm[a]) > 0.5 * run_len
+    # does the best strand end next to the stretch? (the covered point beside it)
+    edge = np.where(at_root, b + 1, a - 1)
+    edge = np.clip(edge, 0, len(gsid) - 1)
+    bs = np.maximum(best[g], 0)
+    if pred.n_strands:
+        ends = np.stack([pred.points[pred.offsets[:-1][bs]], pred.points[pred.offsets[1:][bs] - 1]], 1)
+        gap = np.linalg.norm(ends.astype(np.float64) - gs.points[edge][:, None], axis=2).min(1)
+    else:
+        gap = np.full(len(a), np.inf)
+    ends_here = gap <= 1.5 * d + 0.5
+    cover = np.where(others, 0, 1)
+    side_cat = np.where(at_root, 0, 4) + np.where(ends_here, 0, 2) + cover
+    cat = np.where(at_root | at_tip, side_cat, 8 + cover)
+    cat = np.where(whole | (best[g] < 0), 10, cat)
+    return cat, loss
+
+
+def sc_breakdown(
+    pred: Strands,
+    gt: Strands,
+    thresholds=None,
+    region: str | None = None,
+    spacing: float | None = None,
+) -> list[SCBreakdown]:
+    """Where SC is lost at each threshold ``[(d mm, a deg), ...]`` (or the paper's preset for
+    ``region``), on strands sampled every ``spacing`` mm (default: d, as :func:`evaluate`, whose
+    SC it then reproduces)."""
+    if thresholds is None:
+        if region not in THRESHOLDS:
+            raise ValueError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
+        thresholds = THRESHOLDS[region]
+    out = []
+    for d, a in thresholds:
+        h = spacing or d
+        gs, matched, best = match_ground_truth(pred, gt, d, a, h)
+        covered = _best_covers(gs, best, pred, d, a, h)
+        covered &= matched  # the exact matcher has the last word on "no strand at all"
+        cat, loss = _file_stretches(gs, covered, matched, best, pred, d)
+        lost = np.bincount(cat, weights=loss, minlength=len(CATEGORIES))
+        places = np.bincount(cat, minlength=len(CATEGORIES))
+        n = gt.n_strands
+        out.append(
+            SCBreakdown(
+                d,
+                a,
+                n,
+                float(1.0 - lost.sum() / n) if n else 0.0,
+                {c: float(v) for c, v in zip(CATEGORIES, lost, strict=True)},
+                {c: int(v) for c, v in zip(CATEGORIES, places, strict=True)},
+            )
+        )
+    return out
+
+
+def format_breakdown(rows: list[SCBreakdown]) -> str:
+    """One table: loss per category (GT-strand equivalents and stretches) at each threshold."""
+    head = f"{'SC lost, in GT strands (stretches)':>58}" + "".join(
+        f" {f'{r.distance_mm:g} mm / {r.angle_deg:g} deg':>20}" for r in rows
+    )
+    lines = [head]
+    for c in CATEGORIES:
+        if not any(r.places[c] for r in rows):
+            continue
+        lines.append(f"{c:>58}" + "".join(f" {f'{r.loss[c]:.1f} ({r.places[c]})':>20}" for r in rows))
+    lines.append(f"{'SC':>58}" + "".join(f" {r.sc:>20.3f}" for r in rows))
+    return "\n".join(lines)
+
+
+def breakdown_reference(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
+    """Per-strand loops over the same samples (tests): ``(loss per category, SC)``."""
+    gs, matched, best = match_ground_truth(pred, gt, distance_mm, angle_deg, spacing)
+    ps = _Samples(pred, spacing)
+    lost = np.zeros(len(CATEGORIES))
+    for g in range(gt.n_strands):
+        lo, hi = gs.offsets[g], gs.offsets[g + 1]
+        n = hi - lo
+        if best[g] < 0:
+            lost[10] += 1.0
+            continue
+        segs = np.flatnonzero(ps.seg_strand == best[g])
+        cov = np.zeros(n, bool)
+        for k in range(n):
+            rows = np.full(len(segs), lo + k)
+            dd, _, ang = pair_geometry_reference(
+                gs.points, gs.tangents, ps.seg_a, ps.seg_b, ps.seg_ta, ps.seg_tb, rows, segs
+            )
+            cov[k] = bool(np.any((dd <= distance_mm) & (ang <= angle_deg + 1e-9))) and matched[lo + k]
+        k = 0
+        while k < n:
+            if cov[k]:
+                k += 1
+                continue
+            e = k
+            while e + 1 < n and not cov[e + 1]:
+                e += 1
+            others = matched[lo + k : lo + e + 1].sum() > 0.5 * (e - k + 1)
+            cover = 0 if others else 1
+            if k == 0 and e == n - 1:
+                c = 10
+            elif k == 0 or e == n - 1:
+                edge = gs.points[lo + (e + 1 if k == 0 else k - 1)]
+                ends = pred.strand(best[g])[[0, -1]].astype(np.float64)
+                ends_here = np.linalg.norm(ends - edge, axis=1).min() <= 1.5 * distance_mm + 0.5
+                c = (0 if k == 0 else 4) + (0 if ends_here else 2) + cover
+            else:
+                c = 8 + cover
+            lost[c] += (e - k + 1) / n
+            k = e + 1
+    return lost, 1.0 - lost.sum() / gt.n_strands
