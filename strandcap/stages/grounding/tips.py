@@ -9,10 +9,11 @@ backwards, by at most ``max_mm`` and never past the median length of the strands
 its own root (neighbouring hairs grow to similar lengths).
 
 On the synthetic long beard (33,500 hairs, stage-I-like input) the traced strands held only
-86% of the hair's length; with tip continuation 92%, the length distribution's W1 error fell
-from 4.6 to 2.7 mm, and 78% of the added length lay on the extended strand's own hair
-(benchmarks/README.md). On the eyebrow, whose traces are already too long, half of it landed on
-other hairs, so the eyebrow rule leaves it off.
+86% of the hair's length; with tip continuation 92%, and the length distribution's W1 error fell
+from 4.6 to 2.7 mm. Only about half of the added length stays on the hair the strand's tip was
+on: 55-56% within 0.5 mm on the beards, 83% on the eyelash. The rest follows a neighbouring hair
+of the same flow, within 1 mm (benchmarks/README.md, fourteenth session). On the eyebrow, whose
+traces are already too long, the eyebrow rule leaves it off.
 """
 
 from __future__ import annotations
