@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
 from strandcap.eval._kernels import pair_geometry_reference
-from strandcap.eval.metrics import THRESHOLDS, _Samples, match_ground_truth
+from strandcap.eval.metrics import _Samples, _thresholds, match_ground_truth
 
 #: every category, in report order
 _COVER = ("others cover it", "nothing covers it")
@@ -156,12 +156,8 @@ def sc_breakdown(
     """Where SC is lost at each threshold ``[(d mm, a deg), ...]`` (or the paper's preset for
     ``region``), on strands sampled every ``spacing`` mm (default: d, as :func:`evaluate`, whose
     SC it then reproduces)."""
-    if thresholds is None:
-        if region not in THRESHOLDS:
-            raise ValueError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
-        thresholds = THRESHOLDS[region]
     out = []
-    for d, a in thresholds:
+    for d, a in _thresholds(thresholds, region):
         h = spacing or d
         gs, matched, best = match_ground_truth(pred, gt, d, a, h)
         covered = _best_covers(gs, best, pred, d, a, h)
