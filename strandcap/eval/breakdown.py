@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
 from strandcap.eval._kernels import pair_geometry_reference
-from strandcap.eval.metrics import _Samples, _thresholds, match_ground_truth
+from strandcap.eval.metrics import _thresholds, match_ground_truth
 
 #: every category, in report order
 _COVER = ("others cover it", "nothing covers it")
@@ -73,16 +73,14 @@ class SCBreakdown:
 
 
 def _best_covers(
-    gs, best: np.ndarray, pred: Strands, d: float, a: float, spacing: float, k: int = 64, chunk: int = 200_000
+    gs, ps, best: np.ndarray, d: float, a: float, k: int = 64, chunk: int = 200_000
 ) -> np.ndarray:
     """``(P,)`` bool: GT sample covered by its strand's best predicted strand: some segment of
     it within ``d`` whose tangent there is within ``a`` (the evaluator's test, on the evaluator's
     samples of that strand; candidates: the ``k`` segments with the nearest midpoints)."""
     covered = np.zeros(len(gs.points), bool)
-    gsid = np.repeat(np.arange(len(best)), np.diff(gs.offsets))
-    want = best[gsid]
+    want = best[gs.strand]
     rows = np.flatnonzero(want >= 0)
-    ps = _Samples(pred, spacing)
     if not len(rows) or not len(ps.seg_a):
         return covered
     mid = 0.5 * (ps.seg_a + ps.seg_b)
@@ -111,10 +109,7 @@ def _best_covers(
 
 def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
     """Per uncovered stretch: (category index, loss)."""
-    counts = np.diff(gs.offsets)
-    s = len(counts)
-    gsid = np.repeat(np.arange(s), counts)
-    pos = np.arange(len(gsid)) - gs.offsets[:-1][gsid]
+    counts, gsid, pos = gs.counts, gs.strand, gs.index_in_strand
     un = ~covered
     # stretch starts/ends: uncovered runs that do not cross strand boundaries
     start = un & ((pos == 0) | np.r_[True, ~un[:-1]])
@@ -139,6 +134,8 @@ def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
     else:
         gap = np.full(len(a), np.inf)
     ends_here = gap <= 1.5 * d + 0.5
+    # indices into CATEGORIES: side (root 0, tip 4) + why (ends 0, leaves 2) + cover (others 0,
+    # nothing 1); interior 8 + cover; unmatched 10
     cover = np.where(others, 0, 1)
     side_cat = np.where(at_root, 0, 4) + np.where(ends_here, 0, 2) + cover
     cat = np.where(at_root | at_tip, side_cat, 8 + cover)
@@ -159,8 +156,8 @@ def sc_breakdown(
     out = []
     for d, a in _thresholds(thresholds, region):
         h = spacing or d
-        gs, matched, best = match_ground_truth(pred, gt, d, a, h)
-        covered = _best_covers(gs, best, pred, d, a, h)
+        gs, ps, matched, best = match_ground_truth(pred, gt, d, a, h)
+        covered = _best_covers(gs, ps, best, d, a)
         covered &= matched  # the exact matcher has the last word on "no strand at all"
         cat, loss = _file_stretches(gs, covered, matched, best, pred, d)
         lost = np.bincount(cat, weights=loss, minlength=len(CATEGORIES))
@@ -195,8 +192,7 @@ def format_breakdown(rows: list[SCBreakdown]) -> str:
 
 def breakdown_reference(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
     """Per-strand loops over the same samples (tests): ``(loss per category, SC)``."""
-    gs, matched, best = match_ground_truth(pred, gt, distance_mm, angle_deg, spacing)
-    ps = _Samples(pred, spacing)
+    gs, ps, matched, best = match_ground_truth(pred, gt, distance_mm, angle_deg, spacing)
     lost = np.zeros(len(CATEGORIES))
     for g in range(gt.n_strands):
         lo, hi = gs.offsets[g], gs.offsets[g + 1]

@@ -198,10 +198,11 @@ def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float) -> list[Th
 def match_ground_truth(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
     """The GT side of one threshold's matching, for diagnostics (``strandcap.eval.breakdown``).
 
-    Returns ``(samples, matched, best)``: the GT resampled at ``spacing`` (``points (P, 3)``,
-    ``tangents (P, 3)``, ``offsets (S + 1,)`` attributes), whether each sample matches any
-    predicted strand ``(P,)`` bool, and each GT strand's best-matching predicted strand ``(S,)``
-    (-1 where none), exactly as :func:`evaluate` finds them.
+    Returns ``(gt_samples, pred_samples, matched, best)``: both sets resampled at ``spacing``
+    (points, tangents, strand ids, offsets and segments, as the evaluator uses them), whether
+    each GT sample matches any predicted strand ``(P,)`` bool, and each GT strand's
+    best-matching predicted strand ``(S,)`` (-1 where none), exactly as :func:`evaluate` finds
+    them.
     """
     ps, gs = _Samples(pred, spacing), _Samples(gt, spacing)
     d_arr, a_arr = np.array([float(distance_mm)]), np.array([float(angle_deg)])
@@ -212,7 +213,7 @@ def match_ground_truth(pred: Strands, gt: Strands, distance_mm: float, angle_deg
     judged = np.zeros((1, gs.n_strands), bool)
     if len(ps.seg_a) and len(gs.points):
         _run(gs, ps, float(distance_mm), d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
-    return gs, matched[0], best[0]
+    return gs, ps, matched[0], best[0]
 
 
 def _thresholds(thresholds, region):
