@@ -867,7 +867,8 @@ def eval_cmd(
         typer.Option(
             "--explain",
             help="Also show where SC is lost: each GT strand's stretches its best strand misses, "
-            "at the root, the tip or inside, and whether other strands cover them.",
+            "at the root, the tip or inside, and whether another strand traces them, only "
+            "neighbouring strands pass, or nothing.",
         ),
     ] = False,
 ):

@@ -33,19 +33,19 @@ def only(rows, category, value, tol=0.03):
 def test_a_strand_broken_in_two_loses_its_tip_to_the_other():
     pred = Strands.from_list([line(0, 6), line(6.1, 10)])
     rows = sc_breakdown(pred, GT, TH, spacing=0.1)
-    only(rows, "tip: best strand ends, others cover it", 0.35)
+    only(rows, "tip: best strand ends, another strand traces it", 0.35)
     assert rows[0].sc == pytest.approx(0.65, abs=0.03)
 
 
 def test_a_short_strand_loses_the_rest_to_nothing():
     only(
         sc_breakdown(Strands.from_list([line(0, 6)]), GT, TH, spacing=0.1),
-        "tip: best strand ends, nothing covers it",
+        "tip: best strand ends, nothing within d",
         0.35,
     )
     only(
         sc_breakdown(Strands.from_list([line(3, 10)]), GT, TH, spacing=0.1),
-        "root: best strand ends, nothing covers it",
+        "root: best strand ends, nothing within d",
         0.25,
     )
 
@@ -56,7 +56,8 @@ def test_a_strand_that_turns_away_leaves_the_tip():
     turn = np.vstack([line(0, 6), line(6, 6, n=1) + np.linspace(0.1, 5, 50)[:, None] * [0.7071, 0.7071, 0]])
     pred = Strands.from_list([turn, line(6.2, 10, y=0.05)])
     # at 90 deg: at 20 deg the corner's tangent (22.5 deg, central differences) ends it earlier
-    only(sc_breakdown(pred, GT, [(0.5, 90.0)], spacing=0.1), "tip: best strand leaves, others cover it", 0.35)
+    rows = sc_breakdown(pred, GT, [(0.5, 90.0)], spacing=0.1)
+    only(rows, "tip: best strand leaves, another strand traces it", 0.35)
 
 
 def test_a_detour_is_an_interior_loss():
@@ -66,7 +67,17 @@ def test_a_detour_is_an_interior_loss():
     y = np.where((x > 4) & (x < 6), 1.0, 0.0)
     pred = Strands.from_list([np.column_stack([x, y, np.zeros_like(x)])])
     rows = sc_breakdown(pred, GT, [(0.5, 90.0)], spacing=0.1)
-    only(rows, "interior: best strand leaves and returns, nothing covers it", 0.1, tol=0.02)
+    only(rows, "interior: best strand leaves and returns, nothing within d", 0.1, tol=0.02)
+
+
+def test_a_hair_only_neighbours_pass_is_not_traced():
+    # the strand stops at x = 6 (covering the hair to 7 at 1 mm); a neighbouring hair 0.7 mm away
+    # from x = 5 on is traced: at 1 mm it covers the rest, but nothing follows the hair itself
+    pred = Strands.from_list([line(0, 6), line(5, 10, y=0.7)])
+    gt = Strands.from_list([line(0, 10), line(5, 10, y=0.7)])
+    (r,) = sc_breakdown(pred, gt, [(1.0, 90.0)], spacing=0.1)
+    assert r.loss["tip: best strand ends, only neighbours within d"] == pytest.approx(0.3, abs=0.03)
+    assert sum(r.loss.values()) == pytest.approx(0.3, abs=0.03)  # the neighbour's own hair: whole
 
 
 def test_unmatched_and_sums():

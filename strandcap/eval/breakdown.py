@@ -9,8 +9,10 @@ strand that its best strand does not cover, and files it by three questions:
 - **why** the best strand stops covering it (root and tip stretches only): the strand *ends*
   there (one of its ends lies within ``1.5 d + 0.5`` mm of the last covered point), or it
   *leaves*, running on along something else;
-- **what** covers the stretch instead: *others* (most of its points match some other predicted
-  strand: the hair is there, split between strands) or *nothing* (missing from the prediction).
+- **what** covers the stretch instead (most of its points): *another strand traces it* (one
+  runs within ``close_mm``, 0.2 mm: the hair is traced, split between strands), *only
+  neighbours within d* (strands on neighbouring hairs match it at the threshold, none follows it
+  closely), or *nothing within d* (missing from the prediction).
 
 GT strands that no predicted strand matches are ``unmatched``. Losses are in GT-strand
 equivalents (a stretch of k of a strand's n samples counts k / n), so they sum to
@@ -35,7 +37,7 @@ from strandcap.eval._kernels import pair_geometry_reference
 from strandcap.eval.metrics import _thresholds, match_ground_truth
 
 #: every category, in report order
-_COVER = ("others cover it", "nothing covers it")
+_COVER = ("another strand traces it", "only neighbours within d", "nothing within d")
 CATEGORIES = tuple(
     [
         f"{side}: best strand {why}, {cover}"
@@ -72,31 +74,28 @@ class SCBreakdown:
         return asdict(self)
 
 
-def _best_covers(
-    gs, ps, best: np.ndarray, d: float, a: float, k: int = 64, chunk: int = 200_000
-) -> np.ndarray:
-    """``(P,)`` bool: GT sample covered by its strand's best predicted strand: some segment of
-    it within ``d`` whose tangent there is within ``a`` (the evaluator's test, on the evaluator's
-    samples of that strand; candidates: the ``k`` segments with the nearest midpoints)."""
+def _covered(gs, ps, want, d: float, a: float, k: int = 64, chunk: int = 200_000) -> np.ndarray:
+    """``(P,)`` bool: GT sample with a predicted segment within ``d`` whose tangent there is
+    within ``a`` (the evaluator's test, on the evaluator's samples): on strand ``want[i]`` only
+    (``(P,)``, -1: none), or on any strand where ``want`` is None. Candidates: the ``k``
+    segments with the nearest midpoints."""
     covered = np.zeros(len(gs.points), bool)
-    want = best[gs.strand]
-    rows = np.flatnonzero(want >= 0)
+    rows = np.arange(len(gs.points)) if want is None else np.flatnonzero(want >= 0)
     if not len(rows) or not len(ps.seg_a):
         return covered
     mid = 0.5 * (ps.seg_a + ps.seg_b)
-    # a fourth coordinate farther apart per strand than any two points: near = on that strand
-    sep = 10.0 * (float(np.ptp(np.vstack([mid, gs.points]), axis=0).max()) + 1.0)
-    tree = cKDTree(np.column_stack([mid, ps.seg_strand * sep]))
+    if want is None:
+        tree = cKDTree(mid)
+    else:
+        # a fourth coordinate farther apart per strand than any two points: near = on that strand
+        sep = 10.0 * (float(np.ptp(np.vstack([mid, gs.points]), axis=0).max()) + 1.0)
+        tree = cKDTree(np.column_stack([mid, ps.seg_strand * sep]))
     # a segment within d has its midpoint within d + half its length
     reach = d + 0.5 * float(np.linalg.norm(ps.seg_b - ps.seg_a, axis=1).max()) + 1e-9
     for lo in range(0, len(rows), chunk):
         r = rows[lo : lo + chunk]
-        dist, idx = tree.query(
-            np.column_stack([gs.points[r], want[r] * sep]),
-            k=min(k, len(mid)),
-            distance_upper_bound=reach,
-            workers=-1,
-        )
+        q = gs.points[r] if want is None else np.column_stack([gs.points[r], want[r] * sep])
+        dist, idx = tree.query(q, k=min(k, len(mid)), distance_upper_bound=reach, workers=-1)
         dist, idx = dist.reshape(len(r), -1), idx.reshape(len(r), -1)
         i, j = np.nonzero(np.isfinite(dist))
         dd, _, ang = pair_geometry_reference(
@@ -107,7 +106,7 @@ def _best_covers(
     return covered
 
 
-def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
+def _file_stretches(gs, covered, traced, matched, best, pred: Strands, d: float):
     """Per uncovered stretch: (category index, loss)."""
     counts, gsid, pos = gs.counts, gs.strand, gs.index_in_strand
     un = ~covered
@@ -121,9 +120,13 @@ def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
     whole = at_root & at_tip
     run_len = b - a + 1
     loss = run_len / counts[g]
-    # others: most of the stretch matches some predicted strand
-    cm = np.r_[0, np.cumsum(matched & un)]
-    others = (cm[b + 1] - cm[a]) > 0.5 * run_len
+
+    # what covers most of the stretch: another strand closely, neighbours within d, or nothing
+    def most(flag):
+        c = np.r_[0, np.cumsum(flag & un)]
+        return (c[b + 1] - c[a]) > 0.5 * run_len
+
+    cover = np.where(most(traced), 0, np.where(most(matched), 1, 2))
     # does the best strand end next to the stretch? (the covered point beside it)
     edge = np.where(at_root, b + 1, a - 1)
     edge = np.clip(edge, 0, len(gsid) - 1)
@@ -134,12 +137,11 @@ def _file_stretches(gs, covered, matched, best, pred: Strands, d: float):
     else:
         gap = np.full(len(a), np.inf)
     ends_here = gap <= 1.5 * d + 0.5
-    # indices into CATEGORIES: side (root 0, tip 4) + why (ends 0, leaves 2) + cover (others 0,
-    # nothing 1); interior 8 + cover; unmatched 10
-    cover = np.where(others, 0, 1)
-    side_cat = np.where(at_root, 0, 4) + np.where(ends_here, 0, 2) + cover
-    cat = np.where(at_root | at_tip, side_cat, 8 + cover)
-    cat = np.where(whole | (best[g] < 0), 10, cat)
+    # indices into CATEGORIES: side (root 0, tip 6) + why (ends 0, leaves 3) + cover (0-2);
+    # interior 12 + cover; unmatched 15
+    side_cat = np.where(at_root, 0, 6) + np.where(ends_here, 0, 3) + cover
+    cat = np.where(at_root | at_tip, side_cat, 12 + cover)
+    cat = np.where(whole | (best[g] < 0), 15, cat)
     return cat, loss
 
 
@@ -149,17 +151,19 @@ def sc_breakdown(
     thresholds=None,
     region: str | None = None,
     spacing: float | None = None,
+    close_mm: float = 0.2,
 ) -> list[SCBreakdown]:
     """Where SC is lost at each threshold ``[(d mm, a deg), ...]`` (or the paper's preset for
     ``region``), on strands sampled every ``spacing`` mm (default: d, as :func:`evaluate`, whose
-    SC it then reproduces)."""
+    SC it then reproduces). A stretch is traced by another strand where one runs within
+    ``close_mm`` (at most d) of most of it."""
     out = []
     for d, a in _thresholds(thresholds, region):
         h = spacing or d
         gs, ps, matched, best = match_ground_truth(pred, gt, d, a, h)
-        covered = _best_covers(gs, ps, best, d, a)
-        covered &= matched  # the exact matcher has the last word on "no strand at all"
-        cat, loss = _file_stretches(gs, covered, matched, best, pred, d)
+        covered = _covered(gs, ps, best[gs.strand], d, a) & matched
+        traced = _covered(gs, ps, None, min(close_mm, d), a) & matched
+        cat, loss = _file_stretches(gs, covered, traced, matched, best, pred, d)
         lost = np.bincount(cat, weights=loss, minlength=len(CATEGORIES))
         places = np.bincount(cat, minlength=len(CATEGORIES))
         n = gt.n_strands
@@ -190,24 +194,29 @@ def format_breakdown(rows: list[SCBreakdown]) -> str:
     return "\n".join(lines)
 
 
-def breakdown_reference(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
+def breakdown_reference(
+    pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float, close_mm: float = 0.2
+):
     """Per-strand loops over the same samples (tests): ``(loss per category, SC)``."""
     gs, ps, matched, best = match_ground_truth(pred, gt, distance_mm, angle_deg, spacing)
+    all_segs = np.arange(len(ps.seg_a))
+
+    def within(point, segs, d):
+        rows = np.full(len(segs), point)
+        dd, _, ang = pair_geometry_reference(
+            gs.points, gs.tangents, ps.seg_a, ps.seg_b, ps.seg_ta, ps.seg_tb, rows, segs
+        )
+        return bool(np.any((dd <= d) & (ang <= angle_deg + 1e-9))) and matched[point]
+
     lost = np.zeros(len(CATEGORIES))
     for g in range(gt.n_strands):
         lo, hi = gs.offsets[g], gs.offsets[g + 1]
         n = hi - lo
         if best[g] < 0:
-            lost[10] += 1.0
+            lost[15] += 1.0
             continue
-        segs = np.flatnonzero(ps.seg_strand == best[g])
-        cov = np.zeros(n, bool)
-        for k in range(n):
-            rows = np.full(len(segs), lo + k)
-            dd, _, ang = pair_geometry_reference(
-                gs.points, gs.tangents, ps.seg_a, ps.seg_b, ps.seg_ta, ps.seg_tb, rows, segs
-            )
-            cov[k] = bool(np.any((dd <= distance_mm) & (ang <= angle_deg + 1e-9))) and matched[lo + k]
+        mine = np.flatnonzero(ps.seg_strand == best[g])
+        cov = np.array([within(lo + k, mine, distance_mm) for k in range(n)])
         k = 0
         while k < n:
             if cov[k]:
@@ -216,17 +225,23 @@ def breakdown_reference(pred: Strands, gt: Strands, distance_mm: float, angle_de
             e = k
             while e + 1 < n and not cov[e + 1]:
                 e += 1
-            others = matched[lo + k : lo + e + 1].sum() > 0.5 * (e - k + 1)
-            cover = 0 if others else 1
+            pts = range(lo + k, lo + e + 1)
+            traced = sum(within(p, all_segs, min(close_mm, distance_mm)) for p in pts)
+            if traced > 0.5 * len(pts):
+                cover = 0
+            elif matched[lo + k : lo + e + 1].sum() > 0.5 * len(pts):
+                cover = 1
+            else:
+                cover = 2
             if k == 0 and e == n - 1:
-                c = 10
+                c = 15
             elif k == 0 or e == n - 1:
                 edge = gs.points[lo + (e + 1 if k == 0 else k - 1)]
                 ends = pred.strand(best[g])[[0, -1]].astype(np.float64)
                 ends_here = np.linalg.norm(ends - edge, axis=1).min() <= 1.5 * distance_mm + 0.5
-                c = (0 if k == 0 else 4) + (0 if ends_here else 2) + cover
+                c = (0 if k == 0 else 6) + (0 if ends_here else 3) + cover
             else:
-                c = 8 + cover
+                c = 12 + cover
             lost[c] += (e - k + 1) / n
             k = e + 1
     return lost, 1.0 - lost.sum() / gt.n_strands
