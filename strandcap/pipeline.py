@@ -363,12 +363,13 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         # evaluation against the ground truth a synthetic capture carries, then the report
         gt_path = Path(capture_path) / "gt_strands.npz"
         if gt_path.exists():
-            from strandcap.eval import evaluate
+            from strandcap.eval import evaluate, sc_breakdown
             from strandcap.io import read_strands
 
             gt = read_strands(gt_path)
-            ev = evaluate(s, gt, region=cfg.region)
-            write_text_atomic(out / "metrics.json", json.dumps(ev.to_dict(), indent=1))
+            record = evaluate(s, gt, region=cfg.region).to_dict()
+            record["sc_breakdown"] = [r.to_dict() for r in sc_breakdown(s, gt, region=cfg.region)]
+            write_text_atomic(out / "metrics.json", json.dumps(record, indent=1))
             run.summary["metrics"] = "metrics.json"
         run.write_summary()
         if cfg.report:

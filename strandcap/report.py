@@ -374,6 +374,7 @@ def build_report(
             f"histogram L1 {metrics['length_hist_l1']:.3f}. F1 and SC as in the paper (section 4), "
             f"at its thresholds for the region.</p>"
         )
+        parts.extend(_sc_breakdown_section(metrics.get("sc_breakdown")))
     else:
         parts.append('<p class="note">The capture has no ground truth (gt_strands.npz), so no metrics.</p>')
 
@@ -571,6 +572,25 @@ def _iou_psnr(rec: dict) -> str:
     if iou is None:
         return "n/a"
     return f"{iou:.3f} / {psnr:.1f} dB"
+
+
+def _sc_breakdown_section(rows) -> list[str]:
+    """Where SC is lost (``strandcap.eval.sc_breakdown`` records in metrics.json): one row per
+    category that loses anything, one column per threshold."""
+    if not rows:
+        return []
+    cats = [c for c in rows[0]["loss"] if any(r["places"][c] for r in rows)]
+    if not cats:
+        return ['<p class="note">No GT strand loses any of its length to SC.</p>']
+    thresholds = [f"{r['distance_mm']:g} mm / {r['angle_deg']:g}°" for r in rows]
+    head = ["SC lost (GT strands, stretches)", *thresholds]
+    body = [[c] + [f"{r['loss'][c]:.1f} ({r['places'][c]})" for r in rows] for c in cats]
+    return [
+        _table(head, body),
+        '<p class="note">Where each GT strand\'s best strand misses it: at the root, at the tip or '
+        "in a detour; because that strand ends there or leaves along something else; and what "
+        "covers the stretch instead (strandcap.eval.breakdown).</p>",
+    ]
 
 
 def write_report(run_dir, capture=None, cfg: ReportConfig | None = None, query=None) -> Path:

@@ -135,7 +135,11 @@ def test_report_of_a_capture_with_ground_truth_has_the_metric_table(tiny_run, tm
     assert r.returncode == 0, r.stderr
     metrics = json.loads((run / "metrics.json").read_text())
     assert all(s["f1"] == pytest.approx(1.0) for s in metrics["scores"])
+    # where SC is lost: nothing, the prediction being its own truth
+    assert [b["sc"] for b in metrics["sc_breakdown"]] == pytest.approx([s["sc"] for s in metrics["scores"]])
+    assert all(sum(b["loss"].values()) == pytest.approx(0.0, abs=1e-9) for b in metrics["sc_breakdown"])
     page = _check_page(run / "report.html")
+    assert "No GT strand loses any of its length to SC" in page
     assert "no ground truth" not in page and "ground truth" in page
     assert page.count("1.000") >= 3
 
@@ -192,3 +196,16 @@ def test_trace_uses_the_orientation_maps_a_capture_holds(tiny_run, tmp_path):
     sorted((cap / "orientation").glob("*.npz"))[0].write_text("x")  # a corrupt map: one sentence
     r = _run_cli("trace", gs, "--mesh", cap, "--region", "eyebrow", "--out", tmp_path / "b.npz")
     assert r.returncode != 0 and "Traceback" not in r.stderr and "orientation" in r.stderr
+
+
+def test_the_sc_breakdown_table_lists_only_what_loses_something():
+    from strandcap.eval import sc_breakdown
+    from strandcap.report import _sc_breakdown_section
+
+    line = np.column_stack([np.linspace(0, 10, 101), np.zeros(101), np.zeros(101)])
+    gt = Strands.from_list([line])
+    pred = Strands.from_list([line[:61]])  # stops at x = 6
+    rows = [r.to_dict() for r in sc_breakdown(pred, gt, region="beard")]
+    page = "".join(_sc_breakdown_section(rows))
+    assert "tip: best strand ends, nothing within d" in page
+    assert "root:" not in page and "interior" not in page
