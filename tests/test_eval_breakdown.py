@@ -112,3 +112,13 @@ def test_fast_matches_reference_and_evaluate():
         (default,) = sc_breakdown(pred, gt, [(d, a)])
         assert default.sc == pytest.approx(evaluate(pred, gt, [(d, a)]).scores[0].sc, abs=1e-9)
         assert r.sc < 0.95  # the cuts do cost SC
+
+
+def test_a_record_with_the_breakdown_reads_back_as_an_evaluation():
+    # reconstruct's metrics.json: the evaluation plus "sc_breakdown" (the demo reads it back)
+    from strandcap.eval import Evaluation
+
+    pred = Strands.from_list([line(0, 6)])
+    record = evaluate(pred, GT, region="beard").to_dict()
+    record["sc_breakdown"] = [r.to_dict() for r in sc_breakdown(pred, GT, region="beard")]
+    assert Evaluation.from_dict(record).to_dict() == evaluate(pred, GT, region="beard").to_dict()

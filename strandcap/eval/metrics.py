@@ -25,7 +25,7 @@ compare it with.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numba
 import numpy as np
@@ -81,8 +81,11 @@ class Evaluation:
 
     @classmethod
     def from_dict(cls, d: dict) -> Evaluation:
-        """The inverse of :meth:`to_dict` (e.g. a run's ``metrics.json``)."""
-        return cls(**{**d, "scores": [ThresholdScore(**s) for s in d["scores"]]})
+        """The inverse of :meth:`to_dict` (e.g. a run's ``metrics.json``); other keys that a
+        record carries beside the scores (such as ``sc_breakdown``) are left out."""
+        known = {f.name for f in fields(cls)} - {"scores"}
+        kept = {k: v for k, v in d.items() if k in known}
+        return cls(scores=[ThresholdScore(**s) for s in d["scores"]], **kept)
 
 
 class _Samples:
