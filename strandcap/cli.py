@@ -889,7 +889,7 @@ def eval_cmd(
         typer.echo(format_table(ev, f"{pred} vs {gt} ({region}, {time.perf_counter() - t:.1f} s)"))
         record = ev.to_dict()
         if explain:
-            from strandcap.eval.breakdown import format_breakdown, sc_breakdown
+            from strandcap.eval import format_breakdown, sc_breakdown
 
             rows = sc_breakdown(p, g, region=region)
             typer.echo("")

@@ -132,7 +132,7 @@ def _file_stretches(gs, covered, traced, matched, best, pred: Strands, d: float)
     edge = np.clip(edge, 0, len(gsid) - 1)
     bs = np.maximum(best[g], 0)
     if pred.n_strands:
-        ends = np.stack([pred.points[pred.offsets[:-1][bs]], pred.points[pred.offsets[1:][bs] - 1]], 1)
+        ends = np.stack([pred.roots[bs], pred.tips[bs]], 1)
         gap = np.linalg.norm(ends.astype(np.float64) - gs.points[edge][:, None], axis=2).min(1)
     else:
         gap = np.full(len(a), np.inf)
@@ -208,6 +208,7 @@ def breakdown_reference(
         )
         return bool(np.any((dd <= d) & (ang <= angle_deg + 1e-9))) and matched[point]
 
+    pred_ends = np.stack([pred.roots, pred.tips], 1).astype(np.float64)  # (S, 2, 3)
     lost = np.zeros(len(CATEGORIES))
     for g in range(gt.n_strands):
         lo, hi = gs.offsets[g], gs.offsets[g + 1]
@@ -237,7 +238,7 @@ def breakdown_reference(
                 c = 15
             elif k == 0 or e == n - 1:
                 edge = gs.points[lo + (e + 1 if k == 0 else k - 1)]
-                ends = pred.strand(best[g])[[0, -1]].astype(np.float64)
+                ends = pred_ends[best[g]]
                 ends_here = np.linalg.norm(ends - edge, axis=1).min() <= 1.5 * distance_mm + 0.5
                 c = (0 if k == 0 else 6) + (0 if ends_here else 3) + cover
             else:
