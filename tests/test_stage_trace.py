@@ -171,3 +171,33 @@ def test_angular_weighting_keeps_a_path_on_its_hair_through_a_shallow_crossing()
     assert off_their_hair(long).max() < 0.03
     # eq. 8's plain mean bends toward the other hair where they meet
     assert off_their_hair(plain[plain.arc_lengths() > 3.0]).max() > 0.03
+
+
+def test_a_path_stops_at_its_hairs_gap_instead_of_stepping_onto_the_neighbour():
+    # hair A (x 0..10) has a 1 mm gap at x 4.5..5.5; hair B runs 0.15 mm beside it from x 4 on,
+    # inside the 0.2 mm neighbour radius. Across the gap the only support is B's.
+    a = line_points([0, 0, 0], [1, 0, 0], 10.0, opacity=0.95)
+    keep = (a[0][:, 0] < 4.5) | (a[0][:, 0] > 5.5)
+    a = tuple(x[keep] for x in a)
+    b = line_points([4.0, 0.15, 0], [1, 0, 0], 6.0, opacity=0.6)
+    op = oriented(a, b)
+    base = TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, bridge_mm=0.0)
+
+    def hair_changes(s):
+        """Strands that hold points of A before its gap and points on B's line."""
+        out = 0
+        for p in s:
+            on_a_before = np.any((np.abs(p[:, 1]) < 0.03) & (p[:, 0] < 4.4))
+            on_b = np.any((np.abs(p[:, 1] - 0.15) < 0.03) & (p[:, 0] > 4.6))
+            out += bool(on_a_before and on_b)
+        return out
+
+    jumped = trace(op, base)
+    stopped = trace(op, dataclasses.replace(base, max_shift_mm=0.1))
+    assert hair_changes(jumped) == 1  # A's path steps across onto B at the gap
+    assert hair_changes(stopped) == 0
+    # A's first piece ends at its gap: a clean end for TipLink
+    first = stopped[[0]]
+    assert first.points[:, 0].max() == pytest.approx(4.5, abs=0.35)
+    assert np.abs(first.points[:, 1]).max() < 0.03
+    assert TRACE_PRESETS["eyebrow"].max_shift_mm == 0.1 and TRACE_PRESETS["beard"].max_shift_mm == 0.15

@@ -55,6 +55,18 @@ class TraceConfig:
         angular_sigma_deg: also weight neighbours by exp(-theta^2 / 2 sigma^2) of the angle
             theta between their direction and the path's, so where two hairs cross at less
             than tau_a the path keeps to the one it is on instead of their blend. 0: off.
+        max_shift_mm: a step whose neighbour mean lies farther than this across the path from
+            the predicted point (eq. 6) ends the path instead, as an empty set does (strandcap's;
+            0: off). Where the path's own hair has a gap in stage I or ends, the only support
+            ahead within tau_r is a neighbouring hair, and stepping across onto it joins two
+            hairs in one strand; stopping leaves two clean ends for TipLink to join across the
+            gap. Chosen at about 1.5 hair widths (eyebrow 0.1 mm, beard and mustache 0.15 mm):
+            stage-I-like needle centres scatter by 0.02 mm, neighbouring brow hairs lie 0.15
+            mm apart. Eyebrow SC at 0.1 / 0.2 / 0.5 mm 0.747 / 0.837 / 0.959 -> 0.779 / 0.854
+            / 0.962 with 20.9 m of hair instead of 23.4 m (GT 18.4 m); dense beard 0.941 /
+            0.986 / 0.987 -> 0.946 / 0.987 / 0.988; long beard (5,000) 0.951 -> 0.950 at 1 mm
+            and 0.944 -> 0.944 at 0.5 mm (0.1 mm there: 0.946); eyelash and stubble unchanged or
+            worse, so off (benchmarks/README.md, fifteenth session).
     """
 
     step_mm: float = 0.3
@@ -70,6 +82,7 @@ class TraceConfig:
     bridge_mm: float = 10.0
     lateral_sigma_mm: float = 0.0
     angular_sigma_deg: float = 0.0
+    max_shift_mm: float = 0.0
 
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
@@ -84,8 +97,19 @@ TRACE_PRESETS = {
     # narrower cone gained SC on the stage-I-like eyebrow (0.729 / 0.824 / 0.954 -> 0.743 / 0.834 /
     # 0.958) and on the eyebrow demo's real stage I output (0.643 / 0.772 / 0.949 -> 0.655 /
     # 0.784 / 0.950, with 7.2 m of hair instead of 8.0 m); 15 and 18 deg lost on the demo.
+    # With the step shift limit (fifteenth session) 25 deg again, and TipLink over 3 mm: paths
+    # now end at a hair's gaps instead of crossing onto a neighbour, and the wider cone and gap
+    # join the pieces. Stage-I-like eyebrow SC 0.747 / 0.837 / 0.959 -> 0.785 / 0.860 / 0.965;
+    # the eyebrow demo's stage I output 0.646 / 0.776 / 0.942 -> 0.662 / 0.785 / 0.946 with
+    # 628 strands instead of 805 (GT 524). The shift limit alone cost that demo SC 0.005 at
+    # 0.5 mm (benchmarks/README.md, fifteenth session).
     "eyebrow": TraceConfig(
-        radius_mm=0.2, angle_deg=20.0, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0
+        radius_mm=0.2,
+        angle_deg=25.0,
+        cylinder_mm=0.06,
+        lateral_sigma_mm=0.05,
+        angular_sigma_deg=6.0,
+        max_shift_mm=0.1,
     ),
     # beards and mustaches as fine as the brows (radius 0.2, cylinder 0.06 against 0.3 and
     # 0.12 before 2026-12-18): the wider cylinder consumed a parallel neighbour's Gaussians as
@@ -94,8 +118,12 @@ TRACE_PRESETS = {
     # 0.943 / 0.986 / 0.988 with 1.09x; radius 0.15 or 0.25 lost), long beard (5,000) 0.852 /
     # 0.933 / 0.940 -> 0.881 / 0.944 / 0.951, mustache 0.867 / 0.988 / 0.989 -> 0.908 / 0.992 /
     # 0.993 with 0.80 strands per hair instead of 0.67. Stubble keeps the default (mixed, +-0.002).
-    "beard": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
-    "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "beard": TraceConfig(
+        radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0, max_shift_mm=0.15
+    ),
+    "mustache": TraceConfig(
+        radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0, max_shift_mm=0.15
+    ),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "eyelash": TraceConfig(
         step_mm=0.1,
@@ -110,8 +138,8 @@ TRACE_PRESETS = {
 
 # Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, keys,
 # col_start, origin, cell, dims) (a sparse PointGrid) and the parameters as P = (step, radius, cos_a,
-# weighted, r_c, cos_sim, min_len, crossing_aware, lateral, 1 / angular sigma^2), so every helper shares one
-# signature.
+# weighted, r_c, cos_sim, min_len, crossing_aware, lateral, 1 / angular sigma^2, max_shift), so every
+# helper shares one signature.
 
 
 @numba.njit(cache=True)
@@ -177,6 +205,14 @@ def _euler_step(px, py, pz, vx, vy, vz, F, P, alive, any_point=False):
     # the mean fell back onto p: stop rather than loop in place
     if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
         return False, px, py, pz, vx, vy, vz
+    max_shift = P[10]
+    if max_shift > 0:
+        # the support ahead lies off the path's line: another hair (the own hair has a gap
+        # or ends here), so stop cleanly instead of stepping across onto it
+        ex, ey, ez = nx - qx, ny - qy, nz - qz
+        along = ex * vx + ey * vy + ez * vz
+        if ex * ex + ey * ey + ez * ez - along * along > max_shift * max_shift:
+            return False, px, py, pz, vx, vy, vz
     return True, nx, ny, nz, ux, uy, uz
 
 
@@ -327,6 +363,7 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
         bool(cfg.crossing_aware),
         float(cfg.lateral_sigma_mm),
         1.0 / np.radians(cfg.angular_sigma_deg) ** 2 if cfg.angular_sigma_deg > 0 else 0.0,
+        float(cfg.max_shift_mm),
     )
     bridge_steps = int(np.floor(cfg.bridge_mm / cfg.step_mm + 1e-9)) if cfg.bridge_mm > 0 else 0
     out, offsets = _trace_all(

@@ -177,11 +177,11 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     twice that) only when the directions are the Gaussians' own (``reoriented`` False): their
     axes scatter at such footprints, and a wide kernel averages that out; with directions
     triangulated from the maps (step II.0) it is :data:`COARSE_SIGMA_P_MM`. Bridging and
-    lateral and angular weighting are off: they keep a path on one resolved hair, and such
-    pixels resolve none (on the eyebrow demo, bridging 3 mm cost F1 0.018 at 0.5 mm and root
-    accuracy 0.07; lateral weighting with sigma 0.05 or 0.2 mm cost F1 and SC at every
-    threshold; angular weighting with sigma 6 deg cost SC 0.022 on the eyebrow demo and 0.004
-    on the beard patch, whose directions scatter by about 14 deg). Junction clean-up in
+    lateral and angular weighting and the step shift limit are off: they keep a path on one
+    resolved hair, and such pixels resolve none (on the eyebrow demo, bridging 3 mm cost F1
+    0.018 at 0.5 mm and root accuracy 0.07; lateral weighting with sigma 0.05 or 0.2 mm cost
+    F1 and SC at every threshold; angular weighting with sigma 6 deg cost SC 0.022 on the
+    eyebrow demo and 0.004 on the beard patch, whose directions scatter by about 14 deg). Junction clean-up in
     stitching is off too: it re-pairs strands where one kinks, and at such footprints the kinks
     are the directions' scatter (on the beard demo it cost SC 0.004-0.005). The
     grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
@@ -219,6 +219,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             bridge_mm=0.0,
             lateral_sigma_mm=0.0,
             angular_sigma_deg=0.0,
+            max_shift_mm=0.0,
         ),
         stitch=dataclasses.replace(
             st,

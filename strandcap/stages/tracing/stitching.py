@@ -122,8 +122,11 @@ class StitchConfig:
 #: bench_tracing). Eyelashes drop isolated traces under 1 mm:
 #: stray Gaussians in the air around sparse lashes grounded into short strands (F1 at 0.5 mm
 #: 0.992 -> 0.995, SC unchanged); elsewhere it was not measured, and stubble's hairs are short.
+#: Eyebrows link over 3 mm since the tracer's step shift limit (``TraceConfig.max_shift_mm``)
+#: ends a path at its hair's gap: stage-I-like eyebrow SC at 0.5 mm 0.962 -> 0.965 (4 mm: 0.966
+#: with F1 0.958 against 0.963 at 0.2 mm), with the 25 deg cone (see ``TRACE_PRESETS``).
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(),
+    "eyebrow": StitchConfig(link_mm=3.0),
     "eyelash": StitchConfig(isolated_length_mm=1.0),
     "beard": StitchConfig(),
     "mustache": StitchConfig(),
