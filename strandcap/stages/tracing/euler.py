@@ -64,9 +64,9 @@ class TraceConfig:
             stage-I-like needle centres scatter by 0.02 mm, neighbouring brow hairs lie 0.15
             mm apart. Eyebrow SC at 0.1 / 0.2 / 0.5 mm 0.747 / 0.837 / 0.959 -> 0.779 / 0.854
             / 0.962 with 20.9 m of hair instead of 23.4 m (GT 18.4 m); dense beard 0.941 /
-            0.986 / 0.987 -> 0.946 / 0.987 / 0.988; long beard (5,000) 0.951 -> 0.950 at 1 mm
-            and 0.944 -> 0.944 at 0.5 mm (0.1 mm there: 0.946); eyelash and stubble unchanged or
-            worse, so off (benchmarks/README.md, fifteenth session).
+            0.986 / 0.987 -> 0.946 / 0.987 / 0.988; long beard SC at 1 mm 0.951 -> 0.950 with
+            5,000 hairs (0.946 with a 0.1 mm limit) and 0.928 -> 0.932 with 33,500; eyelash and
+            stubble unchanged or worse, so off (benchmarks/README.md, fifteenth session).
     """
 
     step_mm: float = 0.3
