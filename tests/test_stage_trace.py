@@ -200,4 +200,4 @@ def test_a_path_stops_at_its_hairs_gap_instead_of_stepping_onto_the_neighbour():
     first = stopped[[0]]
     assert first.points[:, 0].max() == pytest.approx(4.5, abs=0.35)
     assert np.abs(first.points[:, 1]).max() < 0.03
-    assert TRACE_PRESETS["eyebrow"].max_shift_mm == 0.1 and TRACE_PRESETS["beard"].max_shift_mm == 0.15
+    assert TRACE_PRESETS["eyebrow"].max_shift_mm == 0.1

@@ -60,13 +60,16 @@ class TraceConfig:
             0: off). Where the path's own hair has a gap in stage I or ends, the only support
             ahead within tau_r is a neighbouring hair, and stepping across onto it joins two
             hairs in one strand; stopping leaves two clean ends for TipLink to join across the
-            gap. Chosen at about 1.5 hair widths (eyebrow 0.1 mm, beard and mustache 0.15 mm):
-            stage-I-like needle centres scatter by 0.02 mm, neighbouring brow hairs lie 0.15
-            mm apart. Eyebrow SC at 0.1 / 0.2 / 0.5 mm 0.747 / 0.837 / 0.959 -> 0.779 / 0.854
-            / 0.962 with 20.9 m of hair instead of 23.4 m (GT 18.4 m); dense beard 0.941 /
-            0.986 / 0.987 -> 0.946 / 0.987 / 0.988; long beard SC at 1 mm 0.951 -> 0.950 with
-            5,000 hairs (0.946 with a 0.1 mm limit) and 0.928 -> 0.932 with 33,500; eyelash and
-            stubble unchanged or worse, so off (benchmarks/README.md, fifteenth session).
+            gap. The eyebrow preset uses 0.1 mm, about 1.5 hair widths (stage-I-like needle
+            centres scatter by 0.02 mm, neighbouring brow hairs lie 0.15 mm apart): with its 25
+            deg cone and 3 mm TipLink, SC rose on the stage-I-like eyebrow and on the eyebrow
+            demo's real stage I output alike (see ``TRACE_PRESETS``). The other regions leave
+            it off. On the stage-I-like beards 0.15 mm gained a little (dense beard 0.941 /
+            0.986 / 0.987 -> 0.946 / 0.987 / 0.988, long beard with 33,500 hairs 0.928 -> 0.932
+            at 1 mm), but on the one real beard at a fine footprint (the beard demo at 512 px,
+            0.11 mm pixels) it cost SC 0.948 / 0.991 / 0.992 -> 0.943 / 0.990 / 0.990; on the
+            eyelash and stubble it changed nothing or cost 0.002 (benchmarks/README.md,
+            fifteenth session).
     """
 
     step_mm: float = 0.3
@@ -118,12 +121,8 @@ TRACE_PRESETS = {
     # 0.943 / 0.986 / 0.988 with 1.09x; radius 0.15 or 0.25 lost), long beard (5,000) 0.852 /
     # 0.933 / 0.940 -> 0.881 / 0.944 / 0.951, mustache 0.867 / 0.988 / 0.989 -> 0.908 / 0.992 /
     # 0.993 with 0.80 strands per hair instead of 0.67. Stubble keeps the default (mixed, +-0.002).
-    "beard": TraceConfig(
-        radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0, max_shift_mm=0.15
-    ),
-    "mustache": TraceConfig(
-        radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0, max_shift_mm=0.15
-    ),
+    "beard": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "eyelash": TraceConfig(
         step_mm=0.1,
