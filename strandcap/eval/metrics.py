@@ -176,14 +176,8 @@ def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float) -> list[Th
     a_arr = np.array([a for _, a in thresholds])
     r = float(d_arr.max())
     nt = len(thresholds)
-    matched_g = np.zeros((nt, len(gs.points)), bool)
+    matched_g, best_pred, best_count, forward, judged = _match_gt_side(gs, ps, d_arr, a_arr)
     matched_p = np.zeros((nt, len(ps.points)), bool)
-    best_pred = np.full((nt, gs.n_strands), -1, np.int64)
-    best_count = np.zeros((nt, gs.n_strands), np.int64)
-    forward = np.zeros((nt, gs.n_strands), bool)
-    judged = np.zeros((nt, gs.n_strands), bool)
-    if len(ps.seg_a) and len(gs.points):
-        _run(gs, ps, r, d_arr, a_arr, 0, best_pred, matched_g, best_pred, best_count, forward, judged)
     if len(gs.seg_a) and len(ps.points):
         _run(ps, gs, r, d_arr, a_arr, 1, best_pred, matched_p, best_pred, best_count, forward, judged)
     scores = []
@@ -209,14 +203,23 @@ def match_ground_truth(pred: Strands, gt: Strands, distance_mm: float, angle_deg
     """
     ps, gs = _Samples(pred, spacing), _Samples(gt, spacing)
     d_arr, a_arr = np.array([float(distance_mm)]), np.array([float(angle_deg)])
-    matched = np.zeros((1, len(gs.points)), bool)
-    best = np.full((1, gs.n_strands), -1, np.int64)
-    best_count = np.zeros((1, gs.n_strands), np.int64)
-    forward = np.zeros((1, gs.n_strands), bool)
-    judged = np.zeros((1, gs.n_strands), bool)
-    if len(ps.seg_a) and len(gs.points):
-        _run(gs, ps, float(distance_mm), d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
+    matched, best, _, _, _ = _match_gt_side(gs, ps, d_arr, a_arr)
     return gs, ps, matched[0], best[0]
+
+
+def _match_gt_side(gs: _Samples, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray):
+    """GT samples against predicted segments at thresholds ``(d_arr[i], a_arr[i])`` (``(T,)``
+    each): ``(matched (T, P), best strand (T, S), its matched count (T, S), root forward
+    (T, S), root judged (T, S))``, as :func:`evaluate` and :func:`match_ground_truth` share it."""
+    nt = len(d_arr)
+    matched = np.zeros((nt, len(gs.points)), bool)
+    best = np.full((nt, gs.n_strands), -1, np.int64)
+    best_count = np.zeros((nt, gs.n_strands), np.int64)
+    forward = np.zeros((nt, gs.n_strands), bool)
+    judged = np.zeros((nt, gs.n_strands), bool)
+    if len(ps.seg_a) and len(gs.points):
+        _run(gs, ps, float(d_arr.max()), d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
+    return matched, best, best_count, forward, judged
 
 
 def _thresholds(thresholds, region):

@@ -181,9 +181,9 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     resolved hair, and such pixels resolve none (on the eyebrow demo, bridging 3 mm cost F1
     0.018 at 0.5 mm and root accuracy 0.07; lateral weighting with sigma 0.05 or 0.2 mm cost
     F1 and SC at every threshold; angular weighting with sigma 6 deg cost SC 0.022 on the
-    eyebrow demo and 0.004 on the beard patch, whose directions scatter by about 14 deg). Junction clean-up in
-    stitching is off too: it re-pairs strands where one kinks, and at such footprints the kinks
-    are the directions' scatter (on the beard demo it cost SC 0.004-0.005). The
+    eyebrow demo and 0.004 on the beard patch, whose directions scatter by about 14 deg).
+    Junction clean-up in stitching is off too: it re-pairs strands where one kinks, and at such
+    footprints the kinks are the directions' scatter (on the beard demo it cost SC 0.004-0.005). The
     grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
