@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
 from strandcap.eval import evaluate, sc_breakdown  # noqa: E402
+from strandcap.eval.support import support_bound  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
     BeardGroundingConfig,
@@ -40,7 +41,9 @@ from strandcap.stages.grounding import (  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
     MEAN_SHIFT_PRESETS,
     TRACE_PRESETS,
+    FilterConfig,
     TracingConfig,
+    filter_mask,
     smooth_after_grounding,
     trace_gaussians,
 )
@@ -88,6 +91,13 @@ def sc_losses(pred, gt, hair, top: int = 3) -> tuple[str, list]:
     return text, [r.to_dict() for r in rows]
 
 
+def support_text(g, gt, hair, q) -> tuple[str, dict]:
+    """The support bound (``strandcap.eval.support``) of ``gt`` given the Gaussians stage II keeps:
+    the SC a tracer reaches that bridges every gap and never extends past the Gaussians."""
+    b = support_bound(g.subset(filter_mask(g, FilterConfig(), q)), gt, region=hair)
+    return "; " + b.summary(), b.to_dict()
+
+
 def pipeline(g, skin, q, hair, tracing=None, grounding=None):
     """Stage II + III; returns strands and per-step seconds."""
     steps = {}
@@ -111,18 +121,20 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
     ok_f1_sc = all(x.f1 >= paper[2 * i] and x.sc >= paper[2 * i + 1] for i, x in enumerate(ev.scores))
     ok_root = min(x.root_accuracy for x in ev.scores) >= ROOT_GOAL[hair]
     losses, breakdown = sc_losses(s, gt, hair)
+    support, support_record = support_text(g, gt, hair, q)
     return {
         "benchmark": f"{groom}{' (noise-free)' if noise is NOISE_FREE else ''}: {len(g)} Gaussians -> "
         f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
         f"{gt.arc_lengths().sum() / 1e3:.2f} m), {100 * s.grounded.mean():.0f}% rooted; "
         + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
-        "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + losses,
+        "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + losses + support,
         "goal": "paper "
         + " / ".join(f"{paper[i]:.3f}, {paper[i + 1]:.3f}" for i in (0, 2, 4))
         + f"; root >= {ROOT_GOAL[hair]}",
         "ok": ok_f1_sc and ok_root,
         "evaluation": ev.to_dict(),
         "sc_breakdown": breakdown,
+        "support": support_record,
         "seconds": steps,
     }
 
@@ -367,16 +379,18 @@ def scale(skin):
         rec = json.loads(Path(str(out) + ".json").read_text())
         s = read_strands(out)
         ev = evaluate(s, gt, region="beard")
+        support, support_record = support_text(g, gt, "beard", MeshQuery(skin))
         compute = sum(rec["timings_s"].values())
         rows.append(
             {
                 "benchmark": f"{label}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}); "
                 + ", ".join(f"{k} {v:.1f} s" for k, v in rec["timings_s"].items()),
                 "value": f"stages II+III {compute:.0f} s (command {wall:.0f} s incl. reading/writing), "
-                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}",
+                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + support,
                 "goal": f"< {limit:.0f} s" + (", < 8 GB" if limit > 100 else ""),
                 "ok": wall < limit and (peak < 8192 or limit < 100),
                 "evaluation": ev.to_dict(),
+                "support": support_record,
                 "record": rec,
             }
         )

@@ -620,8 +620,13 @@ def demo(
         finally:
             close()
         run_dir = folder / "run"
-        ev = Evaluation.from_dict(read_json_object(run_dir / "metrics.json"))
+        metrics = read_json_object(run_dir / "metrics.json")
+        ev = Evaluation.from_dict(metrics)
         typer.echo(format_table(ev, f"{region} demo: reconstructed vs ground truth"))
+        if "support" in metrics:
+            from strandcap.eval.support import SupportBound
+
+            typer.echo("stage I " + SupportBound.from_dict(metrics["support"]).summary())
         _print_summary(summary, run_dir)
         typer.echo(f"total {time.perf_counter() - t0:.0f} s")
 
@@ -871,6 +876,26 @@ def eval_cmd(
             "neighbouring strands pass, or nothing.",
         ),
     ] = False,
+    gaussians: Annotated[
+        Path | None,
+        typer.Option(
+            help="Stage I's Gaussians (.ply): also give the support bound, the scores of the "
+            "ground truth cut to where these Gaussians are (after stage II's filtering): the most "
+            "a stage II that bridges every gap and extends nothing reaches from them.",
+        ),
+    ] = None,
+    mesh: Annotated[
+        Path | None,
+        typer.Option(help="Head mesh for --gaussians: Gaussians inside it are left out, as stage II does."),
+    ] = None,
+    support_mm: Annotated[
+        float,
+        typer.Option(
+            help="For --gaussians: a needle within this many mm of the hair supports it. Stage I "
+            "cannot place needles finer than its pixels: use the pixel footprint where it is "
+            "coarser (reconstruct does)."
+        ),
+    ] = 0.08,
 ):
     """Score predicted strands against ground truth: precision, recall, F1, SC, root accuracy."""
 
@@ -895,6 +920,26 @@ def eval_cmd(
             typer.echo("")
             typer.echo(format_breakdown(rows))
             record["sc_breakdown"] = [r.to_dict() for r in rows]
+        if gaussians is not None:
+            from strandcap.eval.support import support_bound
+            from strandcap.io import read_gaussians
+            from strandcap.stages.tracing import FilterConfig, filter_mask
+
+            gs = read_gaussians(gaussians)
+            q = None
+            if mesh is not None:
+                from strandcap.geometry import MeshQuery
+                from strandcap.io import read_mesh
+
+                q = MeshQuery(read_mesh(mesh))
+            if not support_mm > 0:
+                raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
+            kept = gs.subset(filter_mask(gs, FilterConfig(), q))
+            b = support_bound(kept, g, region=region, radius_mm=support_mm)
+            typer.echo("")
+            typer.echo(format_table(b.bound, f"support bound: {gt} cut to where {gaussians}'s Gaussians are"))
+            typer.echo(b.summary())
+            record["support"] = b.to_dict()
         if json_out:
             write_text_atomic(json_out, json.dumps(record, indent=1))
 

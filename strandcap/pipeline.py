@@ -364,11 +364,17 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         gt_path = Path(capture_path) / "gt_strands.npz"
         if gt_path.exists():
             from strandcap.eval import evaluate, sc_breakdown
+            from strandcap.eval.support import support_bound
             from strandcap.io import read_strands
+            from strandcap.stages.tracing import filter_mask
 
             gt = read_strands(gt_path)
             record = evaluate(s, gt, region=cfg.region).to_dict()
             record["sc_breakdown"] = [r.to_dict() for r in sc_breakdown(s, gt, region=cfg.region)]
+            # how much of the loss is stage I's: the SC a perfect stage II reaches on these Gaussians
+            kept = g.subset(filter_mask(g, cfg.tracing.filter, q))
+            radius = max(0.08, footprint) if np.isfinite(footprint) else 0.08
+            record["support"] = support_bound(kept, gt, region=cfg.region, radius_mm=radius).to_dict()
             write_text_atomic(out / "metrics.json", json.dumps(record, indent=1))
             run.summary["metrics"] = "metrics.json"
         run.write_summary()

@@ -374,6 +374,14 @@ def build_report(
             f"histogram L1 {metrics['length_hist_l1']:.3f}. F1 and SC as in the paper (section 4), "
             f"at its thresholds for the region.</p>"
         )
+        if metrics.get("support"):
+            from strandcap.eval.support import SupportBound
+
+            line = SupportBound.from_dict(metrics["support"]).summary()
+            parts.append(
+                f'<p class="note">Stage I {html.escape(line)}: what a stage II that bridged every gap '
+                "and extended nothing would reach from these Gaussians (strandcap.eval.support).</p>"
+            )
         parts.extend(_sc_breakdown_section(metrics.get("sc_breakdown")))
     else:
         parts.append('<p class="note">The capture has no ground truth (gt_strands.npz), so no metrics.</p>')

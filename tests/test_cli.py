@@ -177,6 +177,18 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     for score, part in zip(rec["scores"], rec["sc_breakdown"], strict=True):
         assert part["sc"] == pytest.approx(score["sc"])  # the breakdown accounts for all of SC
         assert sum(part["loss"].values()) == pytest.approx(part["n_gt"] * (1 - part["sc"]))
+    # the support bound: the GT cut to where the Gaussians are scores at least what stage II did
+    r = run(
+        "eval", out, d / "gt.npz", "--region", "eyebrow", "--json", d / "eval.json",
+        "--gaussians", d / "gaussians.ply", "--mesh", d / "head.obj",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "support bound SC" in r.stdout
+    rec = json.loads((d / "eval.json").read_text())
+    sup = rec["support"]
+    assert 0.85 < sup["supported_share"] < 1.0 and sup["gap_share"] > 0.0
+    for bound, score in zip(sup["bound"]["scores"], rec["scores"], strict=True):
+        assert bound["sc"] >= score["sc"] - 0.01
     # the same run again refuses to overwrite; bad inputs are one sentence, no output
     r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", out)
     assert r.returncode == 1 and "already exists" in r.stderr
