@@ -8,6 +8,10 @@ maps (step II.0, `strandcap.stages.tracing.reorient`; what `reconstruct` does).
 RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply is traced again
 both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
 
+Every arm ends with step II.4's smoothing, as ``reconstruct`` does (before 2026-12-18 it did
+not). The last row is stage I's support bound (``strandcap.eval.support``, within the larger of
+0.08 mm and the pixel footprint, as ``reconstruct`` records it).
+
 ``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
 the maps' directions), on this real stage I output rather than on generated Gaussians: no
 opacity weighting (mean-shift and tracing), no crossing-aware suppression, and the region's
@@ -26,15 +30,19 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
 
 from strandcap.eval import evaluate  # noqa: E402
+from strandcap.eval.support import support_bound  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
 from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
 from strandcap.stages.orientation import load_orientations  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
+    FilterConfig,
     OrientationEvidence,
     TracingConfig,
     adapt_to_footprint,
+    filter_mask,
     footprint_mm_per_px,
+    smooth_after_grounding,
     trace_gaussians,
 )
 
@@ -98,6 +106,7 @@ def main() -> None:
         t = time.perf_counter()
         traced = trace_gaussians(g, cap.mesh, cfg, q, evidence=ev_in)
         s = ground(traced, cap.mesh, cap.gravity, gcfg, q)
+        s = smooth_after_grounding(s, cfg)  # step II.4, as reconstruct runs it
         sec = time.perf_counter() - t
         ev = evaluate(s, gt, region=a.region)
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
@@ -111,6 +120,9 @@ def main() -> None:
                 f"W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
             }
         )
+    kept = g.subset(filter_mask(g, FilterConfig(), q))
+    bound = support_bound(kept, gt, region=a.region, radius_mm=max(0.08, f))
+    rows.append({"benchmark": "stage I's support bound", "value": bound.summary(), "record": bound.to_dict()})
     report(
         f"footprint_{a.region}",
         rows,
