@@ -114,7 +114,7 @@ def supported_samples(
     tree = cKDTree(pts)
     tan = s.tangents().astype(np.float32)
     cos_a = np.cos(np.radians(angle_deg))
-    k = 16
+    k = 16  # nearest needle samples per GT sample (64 gave the same shares on the brow and beard)
     for a in range(0, s.n_points, chunk):
         b = min(a + chunk, s.n_points)
         dist, idx = tree.query(s.points[a:b], k=k, distance_upper_bound=radius_mm, workers=-1)
@@ -123,6 +123,26 @@ def supported_samples(
         cos = np.abs(np.einsum("pkc,pc->pk", axes[idx], tan[a:b]))
         ok[a:b] = np.any(near & (cos >= cos_a), axis=1)
     return s, ok
+
+
+def supported_samples_reference(
+    g: GaussianSet, gt: Strands, radius_mm: float = 0.08, angle_deg: float = 20.0, spacing: float = 0.05
+) -> tuple[Strands, np.ndarray]:
+    """Plain all-pairs version of :func:`supported_samples` for tests on small sets: exact
+    distances from each GT sample to each needle's segment (centre +- sigma along its axis).
+    The fast version tests sampled needles, so it finds support wherever this one does within
+    ``radius_mm - spacing / 2`` and never where this one finds none within ``radius_mm``."""
+    s = gt.resample(spacing=spacing)
+    if len(g) == 0 or s.n_points == 0:
+        return s, np.zeros(s.n_points, bool)
+    mu = g.means.astype(np.float64)
+    axis = g.principal_axes().astype(np.float64)
+    sigma = g.scales.max(axis=1).astype(np.float64)
+    rel = s.points.astype(np.float64)[:, None, :] - mu[None]  # (P, N, 3)
+    t = np.clip(np.einsum("pnc,nc->pn", rel, axis), -sigma, sigma)
+    dist = np.linalg.norm(rel - t[..., None] * axis[None], axis=2)
+    cos = np.abs(s.tangents().astype(np.float64) @ axis.T)
+    return s, np.any((dist <= radius_mm) & (cos >= np.cos(np.radians(angle_deg))), axis=1)
 
 
 def support_bound(
