@@ -345,6 +345,7 @@ def scale(skin):
     from strandcap.io import read_strands, write_gaussians, write_mesh
 
     rows = []
+    q = MeshQuery(skin)
     work = Path(tempfile.mkdtemp(prefix="strandcap-scale-"))
     write_mesh(skin, work / "head.obj")
     cases = [
@@ -379,7 +380,7 @@ def scale(skin):
         rec = json.loads(Path(str(out) + ".json").read_text())
         s = read_strands(out)
         ev = evaluate(s, gt, region="beard")
-        support, support_record = support_text(g, gt, "beard", MeshQuery(skin))
+        support, support_record = support_text(g, gt, "beard", q)
         compute = sum(rec["timings_s"].values())
         rows.append(
             {

@@ -908,6 +908,8 @@ def eval_cmd(
 
         if region not in THRESHOLDS:
             raise StrandcapError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
+        if not support_mm > 0:
+            raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
         p, g = read_strands(pred), read_strands(gt)
         t = time.perf_counter()
         ev = evaluate(p, g, region=region)
@@ -932,8 +934,6 @@ def eval_cmd(
                 from strandcap.io import read_mesh
 
                 q = MeshQuery(read_mesh(mesh))
-            if not support_mm > 0:
-                raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
             kept = gs.subset(filter_mask(gs, FilterConfig(), q))
             b = support_bound(kept, g, region=region, radius_mm=support_mm)
             typer.echo("")
