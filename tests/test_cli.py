@@ -189,6 +189,9 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert 0.85 < sup["supported_share"] < 1.0 and sup["gap_share"] > 0.0
     for bound, score in zip(sup["bound"]["scores"], rec["scores"], strict=True):
         assert bound["sc"] >= score["sc"] - 0.01
+    bad = ("--gaussians", d / "gaussians.ply", "--support-mm", "0", "--json", d / "x.json")
+    r = run("eval", out, d / "gt.npz", *bad)
+    assert r.returncode == 1 and "--support-mm must be positive" in r.stderr and not (d / "x.json").exists()
     # the same run again refuses to overwrite; bad inputs are one sentence, no output
     r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", out)
     assert r.returncode == 1 and "already exists" in r.stderr
