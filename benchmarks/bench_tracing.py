@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/bench_tracing.py ablations  # the paper's four ablations, one table
     .venv/bin/python benchmarks/bench_tracing.py scale      # 1M and 4.2M Gaussians via `strandcap trace`
     .venv/bin/python benchmarks/bench_tracing.py ceiling    # the quality rows on noise-free Gaussians
+    .venv/bin/python benchmarks/bench_tracing.py calibrated # ... with defects as strandcap's stage I's
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
@@ -12,7 +13,10 @@ the same grooms from noise-free Gaussians (``NOISE_FREE``: every needle on its h
 duplicates or outliers; a 5,000-strand long beard too): what stages II+III lose on the
 grooms' geometry alone. The scale rows run the CLI in a child process (its own peak RSS) on a
 beard of ~1M Gaussians and a long beard of ~4.2M, print per-step timings and score the long
-beard too.
+beard too. The calibrated rows (``CALIBRATED``) take the generator's two defects that differ
+most from strandcap's own stage I at the paper's pixel size and set them to what that stage I
+gives (benchmarks/README.md, sixteenth session): fewer missing stretches, noisier axes. Every
+quality row also gives stage I's support bound (``strandcap.eval.support``).
 """
 
 from __future__ import annotations
@@ -69,6 +73,16 @@ NOISE_FREE = StageILikeConfig(
     subsurface_fraction=0.0,
     floater_fraction=0.0,
 )
+#: the calibrated rows' input: the default defects, with the missing stretches and axis noise of
+#: strandcap's stage I on the eyebrow demo at 1024 px (0.054 mm pixels, the paper's ~0.06 mm).
+#: Measured there on two grooms (support bound, bench_stage1_noise): 0.4-0.5% of the hair length
+#: in interior gaps (the default generator: 4-5%; the 512-px beard patch: 0.5%) and a median
+#: axis error of 6.1-6.6 deg (default: 3.4-3.6 deg). missing_fraction 0.01 gives 0.6-1.0% gaps;
+#: 7 deg of axis noise gives a median error of about 6 deg.
+CALIBRATED = replace(StageILikeConfig(), missing_fraction=0.01, direction_noise_deg=7.0)
+
+
+NOISE_NAMES = {id(NOISE_FREE): " (noise-free)", id(CALIBRATED): " (calibrated to stage I)"}
 
 
 def fmt_scores(ev) -> str:
@@ -123,7 +137,7 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
     losses, breakdown = sc_losses(s, gt, hair)
     support, support_record = support_text(g, gt, hair, q)
     return {
-        "benchmark": f"{groom}{' (noise-free)' if noise is NOISE_FREE else ''}: {len(g)} Gaussians -> "
+        "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}: {len(g)} Gaussians -> "
         f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
         f"{gt.arc_lengths().sum() / 1e3:.2f} m), {100 * s.grounded.mean():.0f}% rooted; "
         + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
@@ -400,11 +414,10 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    unknown = [w for w in what if w not in ("quality", "ablations", "scale", "ceiling")]
+    parts = ("quality", "ablations", "scale", "ceiling", "calibrated")
+    unknown = [w for w in what if w not in parts]
     if unknown:
-        raise SystemExit(
-            f"bench_tracing.py: unknown part {unknown[0]!r}; give quality, ablations, scale and/or ceiling"
-        )
+        raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
     skin = load_head()
     q = MeshQuery(skin)
     rows = []
@@ -417,6 +430,9 @@ def main():
     if "ceiling" in what:
         rows += [quality_row(gm, skin, q, NOISE_FREE) for gm in ("eyebrow", "eyelash", "beard")]
         rows.append(quality_row("long_beard", skin, q, NOISE_FREE, count=5000))
+    if "calibrated" in what:
+        rows += [quality_row(gm, skin, q, CALIBRATED) for gm in ("eyebrow", "eyelash", "beard")]
+        rows.append(quality_row("long_beard", skin, q, CALIBRATED, count=5000))
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 
