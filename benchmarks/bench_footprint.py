@@ -30,17 +30,15 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
 
 from strandcap.eval import evaluate  # noqa: E402
-from strandcap.eval.support import support_bound  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
+from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
 from strandcap.stages.orientation import load_orientations  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
-    FilterConfig,
     OrientationEvidence,
     TracingConfig,
     adapt_to_footprint,
-    filter_mask,
     footprint_mm_per_px,
     smooth_after_grounding,
     trace_gaussians,
@@ -120,8 +118,7 @@ def main() -> None:
                 f"W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
             }
         )
-    kept = g.subset(filter_mask(g, FilterConfig(), q))
-    bound = support_bound(kept, gt, region=a.region, radius_mm=max(0.08, f))
+    bound = stage_one_support(g, gt, a.region, q, footprint_mm=f)
     rows.append({"benchmark": "stage I's support bound", "value": bound.summary(), "record": bound.to_dict()})
     report(
         f"footprint_{a.region}",

@@ -33,8 +33,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
 from strandcap.eval import evaluate, sc_breakdown  # noqa: E402
-from strandcap.eval.support import support_bound  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
+from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
     BeardGroundingConfig,
     EyebrowGroundingConfig,
@@ -45,9 +45,7 @@ from strandcap.stages.grounding import (  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
     MEAN_SHIFT_PRESETS,
     TRACE_PRESETS,
-    FilterConfig,
     TracingConfig,
-    filter_mask,
     smooth_after_grounding,
     trace_gaussians,
 )
@@ -108,7 +106,7 @@ def sc_losses(pred, gt, hair, top: int = 3) -> tuple[str, list]:
 def support_text(g, gt, hair, q) -> tuple[str, dict]:
     """The support bound (``strandcap.eval.support``) of ``gt`` given the Gaussians stage II keeps:
     the SC a tracer reaches that bridges every gap and never extends past the Gaussians."""
-    b = support_bound(g.subset(filter_mask(g, FilterConfig(), q)), gt, region=hair)
+    b = stage_one_support(g, gt, hair, q)
     return "; " + b.summary(), b.to_dict()
 
 

@@ -923,19 +923,16 @@ def eval_cmd(
             typer.echo(format_breakdown(rows))
             record["sc_breakdown"] = [r.to_dict() for r in rows]
         if gaussians is not None:
-            from strandcap.eval.support import support_bound
             from strandcap.io import read_gaussians
-            from strandcap.stages.tracing import FilterConfig, filter_mask
+            from strandcap.pipeline import stage_one_support
 
-            gs = read_gaussians(gaussians)
             q = None
             if mesh is not None:
                 from strandcap.geometry import MeshQuery
                 from strandcap.io import read_mesh
 
                 q = MeshQuery(read_mesh(mesh))
-            kept = gs.subset(filter_mask(gs, FilterConfig(), q))
-            b = support_bound(kept, g, region=region, radius_mm=support_mm)
+            b = stage_one_support(read_gaussians(gaussians), g, region, q, radius_mm=support_mm)
             typer.echo("")
             typer.echo(format_table(b.bound, f"support bound: {gt} cut to where {gaussians}'s Gaussians are"))
             typer.echo(b.summary())

@@ -214,6 +214,21 @@ def trace_and_ground(
     return smooth_after_grounding(s, tracing, on_step)
 
 
+def stage_one_support(
+    g, gt, region: str, query=None, filter_cfg=None, footprint_mm: float = float("nan"), radius_mm=None
+):
+    """Stage I's support bound (:func:`strandcap.eval.support.support_bound`) of the GT strands
+    ``gt`` given the Gaussians ``g``, after stage II's filtering (``filter_cfg``, default
+    ``FilterConfig()``; Gaussians inside ``query``'s mesh are left out when it is given), within
+    ``radius_mm`` (default :func:`~strandcap.eval.support.support_radius` of ``footprint_mm``)."""
+    from strandcap.eval.support import support_bound, support_radius
+    from strandcap.stages.tracing import FilterConfig, filter_mask
+
+    kept = g.subset(filter_mask(g, filter_cfg or FilterConfig(), query))
+    radius = support_radius(footprint_mm) if radius_mm is None else radius_mm
+    return support_bound(kept, gt, region=region, radius_mm=radius)
+
+
 def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progress=None) -> dict:
     """Reconstruct ``cfg.region`` of the capture at ``capture_path`` into the folder ``out``.
 
@@ -364,17 +379,14 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         gt_path = Path(capture_path) / "gt_strands.npz"
         if gt_path.exists():
             from strandcap.eval import evaluate, sc_breakdown
-            from strandcap.eval.support import support_bound
             from strandcap.io import read_strands
-            from strandcap.stages.tracing import filter_mask
 
             gt = read_strands(gt_path)
             record = evaluate(s, gt, region=cfg.region).to_dict()
             record["sc_breakdown"] = [r.to_dict() for r in sc_breakdown(s, gt, region=cfg.region)]
             # how much of the loss is stage I's: the SC a perfect stage II reaches on these Gaussians
-            kept = g.subset(filter_mask(g, cfg.tracing.filter, q))
-            radius = max(0.08, footprint) if np.isfinite(footprint) else 0.08
-            record["support"] = support_bound(kept, gt, region=cfg.region, radius_mm=radius).to_dict()
+            bound = stage_one_support(g, gt, cfg.region, q, cfg.tracing.filter, footprint_mm=footprint)
+            record["support"] = bound.to_dict()
             write_text_atomic(out / "metrics.json", json.dumps(record, indent=1))
             run.summary["metrics"] = "metrics.json"
         run.write_summary()

@@ -26,6 +26,17 @@ from strandcap.core import GaussianSet, Strands
 from strandcap.core.polyline import strand_index
 from strandcap.eval.metrics import Evaluation, evaluate
 
+#: the support test's reach (mm) where pixels are finer: stage-I-like centres scatter by ~0.02 mm
+#: and a needle is up to 0.04 mm thick
+SUPPORT_RADIUS_MM = 0.08
+
+
+def support_radius(footprint_mm: float) -> float:
+    """The support test's reach for Gaussians fitted at ``footprint_mm`` per pixel: stage I cannot
+    place needles finer than its pixels, so the larger of :data:`SUPPORT_RADIUS_MM` and the
+    footprint (the default where the footprint is unknown, NaN)."""
+    return max(SUPPORT_RADIUS_MM, footprint_mm) if np.isfinite(footprint_mm) else SUPPORT_RADIUS_MM
+
 
 @dataclass
 class SupportBound:
@@ -46,7 +57,7 @@ class SupportBound:
     end_share: float
     n_unsupported: int
     bound: Evaluation
-    radius_mm: float = 0.08
+    radius_mm: float = SUPPORT_RADIUS_MM
     angle_deg: float = 20.0
 
     def to_dict(self) -> dict:
@@ -69,7 +80,7 @@ class SupportBound:
             end_share=float(d["end_share"]),
             n_unsupported=int(d["n_unsupported"]),
             bound=Evaluation.from_dict(d["bound"]),
-            radius_mm=float(d.get("radius_mm", 0.08)),
+            radius_mm=float(d.get("radius_mm", SUPPORT_RADIUS_MM)),
             angle_deg=float(d.get("angle_deg", 20.0)),
         )
 
@@ -100,7 +111,7 @@ def needle_samples(g: GaussianSet, spacing: float) -> tuple[np.ndarray, np.ndarr
 def supported_samples(
     g: GaussianSet,
     gt: Strands,
-    radius_mm: float = 0.08,
+    radius_mm: float = SUPPORT_RADIUS_MM,
     angle_deg: float = 20.0,
     spacing: float = 0.05,
     chunk: int = 500_000,
@@ -126,7 +137,11 @@ def supported_samples(
 
 
 def supported_samples_reference(
-    g: GaussianSet, gt: Strands, radius_mm: float = 0.08, angle_deg: float = 20.0, spacing: float = 0.05
+    g: GaussianSet,
+    gt: Strands,
+    radius_mm: float = SUPPORT_RADIUS_MM,
+    angle_deg: float = 20.0,
+    spacing: float = 0.05,
 ) -> tuple[Strands, np.ndarray]:
     """Plain all-pairs version of :func:`supported_samples` for tests on small sets: exact
     distances from each GT sample to each needle's segment (centre +- sigma along its axis).
@@ -150,7 +165,7 @@ def support_bound(
     gt: Strands,
     region: str | None = None,
     thresholds=None,
-    radius_mm: float = 0.08,
+    radius_mm: float = SUPPORT_RADIUS_MM,
     angle_deg: float = 20.0,
     spacing: float = 0.05,
 ) -> SupportBound:
@@ -162,10 +177,10 @@ def support_bound(
         region, thresholds: the evaluation's thresholds, as :func:`strandcap.eval.evaluate`.
         radius_mm: a needle within this of a GT sample supports it (default 0.08: stage-I-like
             centres scatter by ~0.02 mm and a needle is up to 0.04 mm thick). Real stage I
-            output cannot place needles finer than its pixels: ``reconstruct`` uses the larger
-            of 0.08 and the pixel footprint (on the beard demo at 0.22 mm pixels the bound's SC
-            at 1 mm was 0.959 with 0.08 mm and 0.980 with 0.2 mm; at 0.11 mm pixels, 0.997 and
-            0.998).
+            output cannot place needles finer than its pixels: ``reconstruct`` uses
+            :func:`support_radius`, the larger of 0.08 and the pixel footprint (on the beard
+            demo at 0.22 mm pixels the bound's SC at 1 mm was 0.959 with 0.08 mm and 0.980 with
+            0.2 mm; at 0.11 mm pixels, 0.997 and 0.998).
         angle_deg: ... with its axis within this of the hair's tangent.
         spacing: GT and needle sampling step, mm.
     """
