@@ -42,6 +42,25 @@ def test_one_to_one_matching_links_the_best_continuation():
     assert np.abs(longest[:, 1]).max() < 1e-6  # a joined the straight continuation
 
 
+def test_tip_link_prefers_the_collinear_end_over_a_nearer_neighbour_beside_it():
+    """Across a hair's 1 mm gap, its own continuation lies on the tangent line; a parallel
+    neighbour's end 0.15 mm aside but 0.9 mm away is nearer. Score without the lateral term:
+    0.912 / 3 = 0.304 against 1 / 3 = 0.333, so the neighbour wins; with it (0.1 mm) the
+    neighbour pays 0.15 / 0.1 = 1.5 more and the collinear end wins."""
+    from strandcap.stages.tracing.stitching import tip_link_round
+
+    hair = np.c_[np.linspace(-3, 0, 11), np.zeros(11), np.zeros(11)]
+    own = np.c_[np.linspace(1.0, 4.0, 11), np.zeros(11), np.zeros(11)]
+    beside = np.c_[np.linspace(0.9, 3.9, 11), np.full(11, 0.15), np.zeros(11)]
+    s = Strands.from_list([hair, beside, own])
+    for lateral_mm, partner_y in ((0.0, 0.15), (0.1, 0.0)):
+        out, links = tip_link_round(s, StitchConfig(link_mm=3.0, link_lateral_mm=lateral_mm))
+        assert links == 1 and out.n_strands == 2
+        joined = out[np.argmax(out.arc_lengths())].strand(0)
+        assert joined[:, 0].min() == pytest.approx(-3.0)  # the hair, joined to ...
+        assert np.abs(joined[:, 1]).max() == pytest.approx(partner_y)  # ... the end the score picks
+
+
 def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
     from strandcap.stages.tracing.stitching import enclosed_prune
 

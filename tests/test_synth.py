@@ -314,3 +314,33 @@ def test_a_patch_keeps_the_strands_rooted_near_its_centre_and_frames_them(tmp_pa
     np.testing.assert_allclose(uv[0], [24, 24], atol=1.0)
     with pytest.raises(ValueError, match="no beard strand is rooted within"):
         synthesize(SynthConfig(**base, patch=(0.0, 500.0, 0.0, 1.0)))
+
+
+def test_opacity_reliability_makes_faint_needles_err_more_at_the_same_rms(skin):
+    """gamma = 0 is the default stream exactly; gamma = 2 keeps the RMS centre offset and puts
+    more of it on the faint needles."""
+    from scipy.spatial import cKDTree
+
+    from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands
+
+    s = make_groom("eyebrow", skin, seed=0, count=300)
+    base = gaussians_from_strands(s, skin, seed=0)
+    same = gaussians_from_strands(s, skin, StageILikeConfig(opacity_reliability=0.0), seed=0)
+    assert np.array_equal(base.means, same.means) and np.array_equal(base.quats, same.quats)
+    clean = StageILikeConfig(position_noise_mm=0.0, direction_noise_deg=0.0)
+    tree = cKDTree(s.resample(spacing=0.005).points)
+
+    def offsets(cfg):
+        g = gaussians_from_strands(s, skin, cfg, seed=0)
+        true = g.labels == 0
+        return tree.query(g.means[true])[0], g.opacities[true]
+
+    off0, _ = offsets(StageILikeConfig(position_noise_mm=0.03, direction_noise_deg=0.0))
+    off2, alpha = offsets(
+        StageILikeConfig(position_noise_mm=0.03, direction_noise_deg=0.0, opacity_reliability=2.0)
+    )
+    floor, _ = offsets(clean)  # the centre of a chord lies off a curved hair by a little
+    assert np.sqrt(np.mean(off2**2)) == pytest.approx(np.sqrt(np.mean(off0**2)), rel=0.1)
+    faint, bright = alpha < np.quantile(alpha, 0.25), alpha > np.quantile(alpha, 0.75)
+    assert np.median(off2[faint]) > 3 * np.median(off2[bright]) > 3 * np.median(floor)
+    assert np.median(off0[faint]) < 1.3 * np.median(off0[bright])

@@ -45,6 +45,12 @@ class StageILikeConfig:
             (benchmarks/bench_stage1_noise.py).
         unreliable_opacity: (min, max) opacity of those.
         unreliable_direction_deg: std of their axis error.
+        opacity_reliability: gamma >= 0: a true needle's position and axis errors scale with
+            opacity^-gamma, normalised so their RMS stays position_noise_mm and
+            direction_noise_deg: the paper's observation that fainter needles lie further off
+            the centreline with larger axis errors (appendix "Stage II: Gaussian Filtering").
+            0 (the default): errors independent of opacity. Strandcap's own stage I shows a
+            weak position relation (benchmarks/README.md, sixteenth session).
     """
 
     spacing_mm: float = 0.3
@@ -63,6 +69,7 @@ class StageILikeConfig:
     unreliable_fraction: float = 0.0
     unreliable_opacity: tuple[float, float] = (0.05, 0.3)
     unreliable_direction_deg: float = 30.0
+    opacity_reliability: float = 0.0
 
 
 def gaussians_from_strands(
@@ -104,11 +111,16 @@ def gaussians_from_strands(
         keep &= rng.random(len(a)) > cfg.shell_bias * (1.0 - rank)
     centres, axis = centres[keep], axis[keep]
     n = len(centres)
-    centres = centres + rng.normal(0, cfg.position_noise_mm, (n, 3))
-    axis = _perturb(axis, np.radians(cfg.direction_noise_deg), rng)
+    offset = rng.normal(0, cfg.position_noise_mm, (n, 3))
+    tilt = rng.normal(0, np.tan(np.radians(cfg.direction_noise_deg)) / np.sqrt(2), axis.shape)
     length = rng.uniform(*cfg.length_mm, n)
     radius = rng.uniform(*cfg.radius_mm, (n, 2))
     opacity = rng.uniform(*cfg.opacity, n)
+    # fainter needles err more (``opacity_reliability``); the RMS error is unchanged
+    w = opacity**-cfg.opacity_reliability
+    w = (w / np.sqrt(np.mean(w**2)))[:, None] if n else w[:, None]
+    centres = centres + offset * w
+    axis = _normalize(axis + tilt * w)
     labels = np.zeros(n, np.int32)
     parts = [(centres, axis, length, radius, opacity, labels)]
     # duplicates: near-parallel, offset across the strand, low opacity

@@ -9,7 +9,8 @@ monotonic order along it (projection monotonicity).
 Two ends link when they are within ``link_mm``, their outward tangents are nearly opposite
 (< ``angle_deg`` from anti-parallel) and the gap continues both strands (the gap direction is
 within ``angle_deg`` of each outward tangent). Pairs are taken greedily by a score mixing gap
-length and bending, each end at most once (one-to-one), so a crossing cannot be bridged twice.
+length, bending and lateral offset (how far each end lies beside the other's tangent line), each
+end at most once (one-to-one), so a crossing cannot be bridged twice.
 Junction clean-up (the paper's "crossing-aware junction cleanup" in TipLink) re-pairs a strand
 end that meets another strand's middle where that strand kinks: the end takes the straighter
 continuation, the kinked strand keeps its other piece. OverlapMerge fuses two strands whose ends
@@ -59,6 +60,17 @@ class StitchConfig:
             strands (later rounds only touch a handful and cost as much as the first; on the
             eyebrow demo 0.01 instead of 0.001 gave the same F1/SC in a third of the time).
         angle_deg: largest bend allowed across a link.
+        link_lateral_mm: TipLink's score adds the two ends' mean lateral offset (the distance of
+            each end from the other's tangent line) in units of this. Without it the score saw
+            only gap length and bending, so across a hair's missing stretch the end of a
+            parallel neighbour 0.1-0.2 mm aside (the spacing of brow hairs) scored as well as
+            the collinear end of the hair itself, or better when nearer. 0.1 mm, about the
+            spacing of neighbouring hairs (0.05 and 0.2 mm scored the same): stage-I-like
+            eyebrow SC 0.785 / 0.860 / 0.965 -> 0.801 / 0.873 / 0.968, dense beard 0.941 / 0.986
+            / 0.987 -> 0.945 / 0.987 / 0.988, long beard 5,000 0.881 / 0.944 / 0.951 -> 0.885 /
+            0.945 / 0.952; the eyelash unchanged (bench_tracing, seventeenth session). Extending
+            each end along its own curvature instead of its tangent scored lower (0.965 on the
+            eyebrow: the curvature of a traced end is too noisy). 0: off (the score before).
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
         junction_mm: junction clean-up (the paper's "crossing-aware junction cleanup" in
@@ -95,6 +107,7 @@ class StitchConfig:
 
     link_mm: float = 2.0
     angle_deg: float = 30.0
+    link_lateral_mm: float = 0.1
     tangent_mm: float = 0.6
     rounds: int = 30
     enclosed_mm: float = 0.15
@@ -253,9 +266,14 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     # a fixed pair order, so ties in the score break the same way on every run
     order = np.lexsort((b, a))
     a, b = a[order], b[order]
-    dist = np.linalg.norm(pos[b] - pos[a], axis=1)
+    gap = pos[b] - pos[a]
+    dist = np.linalg.norm(gap, axis=1)
     anti = -np.sum(out[a] * out[b], 1)  # 1 when the strands continue each other
     score = dist / cfg.link_mm + (1.0 - anti)
+    if cfg.link_lateral_mm > 0:
+        beside_a = np.linalg.norm(np.cross(gap, out[a]), axis=1)  # b's end from a's tangent line
+        beside_b = np.linalg.norm(np.cross(gap, out[b]), axis=1)
+        score += 0.5 * (beside_a + beside_b) / cfg.link_lateral_mm
     order = np.argsort(score, kind="stable")
     partner = np.full(2 * n, -1)
     for k in order.tolist():  # greedy one-to-one matching over candidate pairs
