@@ -3,7 +3,8 @@ parameters, the footprint-adapted ones (`strandcap.stages.tracing.adapt_to_footp
 Gaussians' own axes, and adapted with the directions triangulated from the run's orientation
 maps (step II.0, `strandcap.stages.tracing.reorient`; what `reconstruct` does).
 
-    .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow] [--ablations]
+    .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow] [--ablations] \
+        [--arm FIELD=VALUE ...]
 
 RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply is traced again
 both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
@@ -15,7 +16,9 @@ not). The last row is stage I's support bound (``strandcap.eval.support``, withi
 ``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
 the maps' directions), on this real stage I output rather than on generated Gaussians: no
 opacity weighting (mean-shift and tracing), no crossing-aware suppression, and the region's
-grounding ablation (3D proximity for eyebrows, normal-only for beards).
+grounding ablation (3D proximity for eyebrows, normal-only for beards). ``--arm
+stitch.link_lateral_mm=0`` adds the production arm with one TracingConfig field changed, side
+by side on the same Gaussians.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
 
+from strandcap.config_overrides import apply_overrides  # noqa: E402
 from strandcap.eval import evaluate  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
@@ -51,6 +55,14 @@ def main() -> None:
     ap.add_argument("capture", type=Path)
     ap.add_argument("--region", default="eyebrow")
     ap.add_argument("--ablations", action="store_true")
+    ap.add_argument(
+        "--arm",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="also run the production arm with this TracingConfig field changed, e.g. "
+        "stitch.link_lateral_mm=0 (repeatable; each is its own arm)",
+    )
     a = ap.parse_args()
     g = read_gaussians(a.run / "gaussians.ply")
     gt = read_strands(a.capture / "gt_strands.npz")
@@ -72,6 +84,8 @@ def main() -> None:
         ("footprint-adapted, own axes", adapt_to_footprint(paper, f, reoriented=False), None, g_full),
         ("footprint-adapted, directions from the maps", full, evidence, g_full),
     ]
+    for change in a.arm:
+        arms.append((f"production with {change}", apply_overrides(full, [change]), evidence, g_full))
     if a.ablations:
         rp = dataclasses.replace
         tr = full.trace_config()

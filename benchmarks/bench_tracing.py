@@ -16,7 +16,9 @@ beard of ~1M Gaussians and a long beard of ~4.2M, print per-step timings and sco
 beard too. The calibrated rows (``CALIBRATED``) take the generator's two defects that differ
 most from strandcap's own stage I at the paper's pixel size and set them to what that stage I
 gives (benchmarks/README.md, sixteenth session): fewer missing stretches, noisier axes. Every
-quality row also gives stage I's support bound (``strandcap.eval.support``).
+quality row also gives stage I's support bound (``strandcap.eval.support``). The ablations end
+with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean difference and its
+standard error), on the default generator and on one whose fainter needles err more.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
@@ -60,6 +64,8 @@ PAPER = {
 }
 ROOT_GOAL = {"eyebrow": 0.98, "eyelash": 0.98, "beard": 0.95, "mustache": 0.95}
 GRAVITY = (0.0, -1.0, 0.0)
+#: grooms (seeds) the opacity ablation is paired over
+OPACITY_SEEDS = 8
 #: faint, badly oriented Gaussians per true needle in the ablations' "+ unreliable" arms
 UNRELIABLE_FRACTION = 0.5
 #: the ceiling rows' input: needles exactly on the hairs, nothing missing, no outliers
@@ -288,6 +294,7 @@ def ablations(skin, q):
             )
             if name == "full method" and not unreliable:
                 traced[groom] = (s, gt)
+    rows += opacity_over_seeds(skin, q)
     # stage III ablations: gravity for beards, projection for eyebrows near the glabella
     s, gt = traced["beard"]
     for name, cfg in {
@@ -312,6 +319,52 @@ def ablations(skin, q):
     flat, _ = pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow")
     for (s, gt), brow in ((traced["eyebrow"], "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
         rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
+    return rows
+
+
+def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS):
+    """Opacity weighting against its ablation on the eyebrow over ``seeds`` grooms (each seed a
+    new groom and its Gaussians), paired per seed: one run's SC differences are a few
+    thousandths, the size of a groom's own scatter. Two generators: the default one (opacity
+    drawn independently of a needle's error) and one whose fainter needles err more
+    (``opacity_reliability`` 2, RMS error unchanged), as the paper observes of stage I."""
+    rows = []
+    hair = "eyebrow"
+    ablation = TracingConfig(
+        region=hair,
+        mean_shift=replace(MEAN_SHIFT_PRESETS[hair], opacity_weighting=False),
+        trace=replace(TRACE_PRESETS[hair], opacity_weighting=False),
+    )
+    for label, noise in (
+        ("default generator", StageILikeConfig()),
+        ("fainter needles err more (opacity_reliability 2)", StageILikeConfig(opacity_reliability=2.0)),
+    ):
+        full, abl = [], []
+        for seed in range(seeds):
+            gt = make_groom(hair, skin, seed=seed)
+            g = gaussians_from_strands(gt, skin, noise, seed=seed)
+            for arm, cfg in ((full, None), (abl, ablation)):
+                ev = evaluate(pipeline(g, skin, q, hair, tracing=cfg)[0], gt, region=hair)
+                arm.append([x.sc for x in ev.scores] + [x.f1 for x in ev.scores])
+        full, abl = np.array(full), np.array(abl)
+        d = full - abl
+        se = d.std(0, ddof=1) / np.sqrt(len(d))
+        rows.append(
+            {
+                "benchmark": f"eyebrow, {label}, {seeds} grooms: opacity weighting (full) against none",
+                "value": "mean SC full "
+                + " / ".join(f"{x:.4f}" for x in full[:, :3].mean(0))
+                + ", ablation "
+                + " / ".join(f"{x:.4f}" for x in abl[:, :3].mean(0))
+                + "; full - ablation "
+                + " / ".join(f"{m:+.4f} +- {e:.4f}" for m, e in zip(d[:, :3].mean(0), se[:3], strict=True))
+                + f" (standard error; full ahead in {' / '.join(str(int(x)) for x in (d[:, :3] > 0).sum(0))}"
+                + f" of {seeds}); F1 full - ablation "
+                + " / ".join(f"{m:+.4f}" for m in d[:, 3:].mean(0)),
+                "full": full.tolist(),
+                "ablation": abl.tolist(),
+            }
+        )
     return rows
 
 
