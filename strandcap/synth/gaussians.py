@@ -112,7 +112,7 @@ def gaussians_from_strands(
     centres, axis = centres[keep], axis[keep]
     n = len(centres)
     offset = rng.normal(0, cfg.position_noise_mm, (n, 3))
-    tilt = rng.normal(0, np.tan(np.radians(cfg.direction_noise_deg)) / np.sqrt(2), axis.shape)
+    tilt = _tilt(axis.shape, np.radians(cfg.direction_noise_deg), rng)
     length = rng.uniform(*cfg.length_mm, n)
     radius = rng.uniform(*cfg.radius_mm, (n, 2))
     opacity = rng.uniform(*cfg.opacity, n)
@@ -202,8 +202,13 @@ def _normalize(v):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
+def _tilt(shape, sigma, rng):
+    """Noise ``shape`` that tilts a unit axis by about ``sigma`` (radians) when added to it."""
+    return rng.normal(0, np.tan(sigma) / np.sqrt(2), shape)
+
+
 def _perturb(d, sigma, rng):
-    return _normalize(d + rng.normal(0, np.tan(sigma) / np.sqrt(2), d.shape))
+    return _normalize(d + _tilt(d.shape, sigma, rng))
 
 
 def _frames_from_axis(axis, rng):
