@@ -5,10 +5,12 @@
     .venv/bin/python benchmarks/bench_tracing.py scale      # 1M and 4.2M Gaussians via `strandcap trace`
     .venv/bin/python benchmarks/bench_tracing.py ceiling    # the quality rows on noise-free Gaussians
     .venv/bin/python benchmarks/bench_tracing.py calibrated # ... with defects as strandcap's stage I's
+    .venv/bin/python benchmarks/bench_tracing.py retrace    # the tracer's retrace test on and off
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
-of one hair raise SC and precision alike, so read them with the length). The ceiling rows run
+of one hair raise SC and precision alike, so read them with the length and the stacked share,
+the fraction of the length lying on another strand, ``strandcap.eval.stacking``). The ceiling rows run
 the same grooms from noise-free Gaussians (``NOISE_FREE``: every needle on its hair, no gaps,
 duplicates or outliers; a 5,000-strand long beard too): what stages II+III lose on the
 grooms' geometry alone. The scale rows run the CLI in a child process (its own peak RSS) on a
@@ -18,7 +20,8 @@ most from strandcap's own stage I at the paper's pixel size and set them to what
 gives (benchmarks/README.md, sixteenth session): fewer missing stretches, noisier axes. Every
 quality row also gives stage I's support bound (``strandcap.eval.support``). The ablations end
 with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean difference and its
-standard error), on the default generator and on one whose fainter needles err more.
+standard error), on the default generator and on one whose fainter needles err more. The
+retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``).
 """
 
 from __future__ import annotations
@@ -143,7 +146,7 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
     return {
         "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}: {len(g)} Gaussians -> "
         f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
-        f"{gt.arc_lengths().sum() / 1e3:.2f} m), {100 * s.grounded.mean():.0f}% rooted; "
+        f"{gt.arc_lengths().sum() / 1e3:.2f} m), {stacked_text(ev)}, {100 * s.grounded.mean():.0f}% rooted; "
         + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
         "value": f"F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + losses + support,
         "goal": "paper "
@@ -155,6 +158,37 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
         "support": support_record,
         "seconds": steps,
     }
+
+
+def stacked_text(ev) -> str:
+    """The groom's stacked share (``strandcap.eval.stacking``) beside the GT's."""
+    return f"stacked {100 * ev.stacked_share:.1f}% (GT {100 * ev.gt_stacked_share:.1f}%)"
+
+
+def retrace_rows(skin, q):
+    """The tracer's retrace test (``TraceConfig.retrace_mm``) against none (the seventeenth
+    session's stage II), side by side on each groom's stage-I-like Gaussians: F1 / SC, the
+    length of hair against the GT's and the stacked share, which F1 and SC do not see."""
+    rows = []
+    for groom, count in (("eyebrow", None), ("eyelash", None), ("beard", None), ("long_beard", 5000)):
+        hair = STYLES[groom].hair_type
+        gt = make_groom(groom, skin, seed=0, count=count)
+        g = gaussians_from_strands(gt, skin, seed=0)
+        for name, retrace in (("retrace test (full)", None), ("no retrace test", 0.0)):
+            tcfg = TracingConfig(region=hair)
+            if retrace is not None:
+                tcfg = replace(tcfg, trace=replace(tcfg.trace_config(), retrace_mm=retrace))
+            s, _ = pipeline(g, skin, q, hair, tracing=tcfg)
+            ev = evaluate(s, gt, region=hair)
+            rows.append(
+                {
+                    "benchmark": f"{groom}{'' if count is None else f' {count}'}: {name}",
+                    "value": f"F1, SC {fmt_scores(ev)}; {s.n_strands} strands (GT {gt.n_strands}), "
+                    f"length {ev.total_length_ratio:.2f}x the GT's, {stacked_text(ev)}",
+                    "evaluation": ev.to_dict(),
+                }
+            )
+    return rows
 
 
 def glabella_subset(s, skin, gt):
@@ -465,7 +499,7 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    parts = ("quality", "ablations", "scale", "ceiling", "calibrated")
+    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace")
     unknown = [w for w in what if w not in parts]
     if unknown:
         raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
@@ -484,6 +518,8 @@ def main():
     if "calibrated" in what:
         rows += [quality_row(gm, skin, q, CALIBRATED) for gm in ("eyebrow", "eyelash", "beard")]
         rows.append(quality_row("long_beard", skin, q, CALIBRATED, count=5000))
+    if "retrace" in what:
+        rows += retrace_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 

@@ -371,8 +371,11 @@ def build_report(
             f"(ratio {metrics['strand_count_ratio']:.3f}); "
             f"total length ratio {metrics.get('total_length_ratio', float('nan')):.3f}; "
             f"length W1 {metrics['length_wasserstein_mm']:.3f} mm, "
-            f"histogram L1 {metrics['length_hist_l1']:.3f}. F1 and SC as in the paper (section 4), "
-            f"at its thresholds for the region.</p>"
+            f"histogram L1 {metrics['length_hist_l1']:.3f}; stacked on another strand (within 0.03 mm) "
+            f"{metrics.get('stacked_share', float('nan')):.1%} of the length "
+            f"(ground truth {metrics.get('gt_stacked_share', float('nan')):.1%}). F1 and SC as in the "
+            f"paper (section 4), at its thresholds for the region; neither sees a hair traced twice, "
+            f"the stacked share does.</p>"
         )
         if metrics.get("support"):
             from strandcap.eval.support import SupportBound

@@ -40,6 +40,9 @@ def test_a_groom_with_every_hair_twice_scores_perfectly_but_twice_the_length():
         assert (s.f1, s.sc) == pytest.approx((1.0, 1.0))
     assert ev.total_length_ratio == pytest.approx(2.0)
     assert "total length ratio 2.000" in format_table(ev)
+    # ... and the stacked share: all of it lies on another strand, none of the GT's
+    assert ev.stacked_share == pytest.approx(1.0)
+    assert ev.gt_stacked_share == pytest.approx(0.0)
 
 
 def test_an_evaluation_record_from_before_the_length_ratio_still_reads():

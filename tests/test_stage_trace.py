@@ -102,19 +102,46 @@ def polyline_points(corners, spacing=0.1, opacity=0.9):
     return p, np.concatenate(ds), np.full(len(p), opacity)
 
 
-def test_a_strand_running_beside_an_earlier_one_bridges_the_stretch_it_emptied():
-    # A (traced first) suppresses B's points where B runs 0.04 mm beside it (x in 3..6)
+def test_a_bridge_over_a_stretch_an_earlier_strand_emptied_does_not_run_along_that_strand():
+    # A (traced first) suppresses B's points where B runs 0.08 mm beside it (x in 3..6), inside
+    # A's 0.12 mm cylinder. Bridging through the consumed points, B's path is drawn onto A's
+    # (their mean, past B's bend): without the retrace test B came out whole but stacked on A
+    # over the emptied stretch; with it B ends where it meets A's path, in two clean pieces.
+    # Lateral weighting as in the presets.
     a = line_points([0, 0, 0], [1, 0, 0], 10.0, opacity=0.95)
-    b = polyline_points([(0, 0.5, 0), (3, 0.04, 0), (6, 0.04, 0), (9, 0.5, 0)], opacity=0.6)
+    b = polyline_points([(0, 0.5, 0), (3, 0.08, 0), (6, 0.08, 0), (9, 0.5, 0)], opacity=0.6)
     op = oriented(a, b)
-    broken = trace(op, TraceConfig(bridge_mm=0.0))
-    bridged = trace(op, TraceConfig(bridge_mm=5.0))
+    cfg = TraceConfig(bridge_mm=5.0, lateral_sigma_mm=0.05)
+    broken = trace(op, dataclasses.replace(cfg, bridge_mm=0.0))
     assert broken[broken.arc_lengths() > 1.0].n_strands == 3  # B in two pieces
-    whole = bridged[bridged.arc_lengths() > 1.0]
-    assert whole.n_strands == 2
-    b_strand = whole[np.argsort(whole.arc_lengths())[:1]]
-    xs = b_strand.points[:, 0]
-    assert xs.min() < 0.5 and xs.max() > 8.5  # one strand from B's first end to its last
+    stacked = trace(op, dataclasses.replace(cfg, retrace_mm=0.0))
+    assert stacked.n_strands == 2
+    b_strand = stacked.strand(int(np.argmin(stacked.arc_lengths())))
+    middle = b_strand[(b_strand[:, 0] > 3.5) & (b_strand[:, 0] < 5.5)]
+    assert len(middle) and np.abs(middle[:, 1]).max() < 0.03  # on A's path, not B's hair
+    fixed = trace(op, cfg)
+    pieces = [fixed.strand(k) for k in range(fixed.n_strands) if fixed.arc_lengths()[k] < 9.0]
+    assert len(pieces) == 2
+    for p in pieces:
+        assert np.abs(p[:, 1]).min() > 0.03  # nowhere on A's path
+
+
+def test_a_path_does_not_bridge_along_a_hair_another_strand_traced():
+    # one hair, plus a needle every 1 mm 0.08 mm to alternate sides of it (stage I's scatter
+    # across a hair), outside the 0.06 mm cylinder: the strand traced first leaves those alive.
+    # A path seeded on one finds no alive point ahead, bridges through the consumed centreline
+    # and meets the next stray needle: before the retrace test that made a second strand along
+    # the whole hair.
+    a = line_points([0, 0, 0], [1, 0, 0], 10.0, opacity=0.95)
+    x = np.arange(0.5, 10.0, 1.0)
+    stray = np.stack([x, 0.08 * (-1.0) ** np.arange(len(x)), 0 * x], 1)
+    op = oriented(a, (stray, np.tile([1.0, 0.0, 0.0], (len(x), 1)), np.full(len(x), 0.3)))
+    cfg = TraceConfig(cylinder_mm=0.06, lateral_sigma_mm=0.05, bridge_mm=10.0)
+    old = trace(op, dataclasses.replace(cfg, retrace_mm=0.0))
+    assert old.n_strands == 2 and old.arc_lengths().min() > 8.0  # the hair twice
+    new = trace(op, cfg)
+    assert new.n_strands == 1
+    assert new.arc_lengths()[0] == pytest.approx(10.0, abs=0.4)
 
 
 def test_a_bridge_that_finds_no_alive_support_is_dropped():

@@ -33,6 +33,7 @@ import numpy as np
 from strandcap.core import Strands
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
+from strandcap.eval.stacking import stacked_share
 from strandcap.geometry.curves import resample_spacing
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
@@ -65,7 +66,11 @@ class Evaluation:
 
     ``total_length_ratio`` is the predicted strands' summed arc length over the ground truth's:
     the groom's density. Read F1 and SC with it: duplicates of one hair raise precision and SC
-    alike, and only the length shows them (NaN in records written before it existed)."""
+    alike, and only the length shows them (NaN in records written before it existed).
+    ``stacked_share`` / ``gt_stacked_share``: the fraction of the predicted / GT length lying
+    on another strand of the same set (within 0.03 mm, tangents within 20 deg;
+    :mod:`strandcap.eval.stacking`), which shows the duplicates themselves (NaN in older
+    records)."""
 
     scores: list[ThresholdScore]
     n_pred: int
@@ -75,6 +80,8 @@ class Evaluation:
     length_hist_l1: float
     spacing_mm: float
     total_length_ratio: float = float("nan")
+    stacked_share: float = float("nan")
+    gt_stacked_share: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -241,6 +248,8 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
         length_hist_l1=_hist_l1(lp, lg),
         spacing_mm=h,
         total_length_ratio=float(lp.sum() / lg.sum()) if lg.sum() > 0 else float("nan"),
+        stacked_share=stacked_share(pred),
+        gt_stacked_share=stacked_share(gt),
     )
 
 
@@ -359,5 +368,9 @@ def format_table(ev: Evaluation, title: str = "") -> str:
         f"strands: predicted {ev.n_pred}, GT {ev.n_gt} (ratio {ev.strand_count_ratio:.3f}); "
         f"total length ratio {ev.total_length_ratio:.3f}; "
         f"length W1 {ev.length_wasserstein_mm:.3f} mm, histogram L1 {ev.length_hist_l1:.3f}"
+    )
+    lines.append(
+        f"stacked (on another strand within 0.03 mm): {ev.stacked_share:.1%} of the predicted length, "
+        f"{ev.gt_stacked_share:.1%} of the GT's"
     )
     return "\n".join(lines)

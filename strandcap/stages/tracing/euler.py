@@ -47,7 +47,10 @@ class TraceConfig:
             stretch is kept only if alive support follows. A strand that runs beside another
             for a while thus stays one strand instead of breaking where its neighbour's
             cylinder emptied the field (synthetic eyebrow SC at 0.5 mm: 0.896 without, 0.910
-            with 10 mm, all else equal; benchmarks/README.md). 0 stops at the first empty set.
+            with 10 mm, all else equal; benchmarks/README.md). Most of that gain was paths
+            running along a strand traced already (see ``retrace_mm``, which now stops them):
+            with it, bridging adds 0.001 SC to the stage-I-like eyebrow. 0 stops at the first
+            empty set.
         lateral_sigma_mm: weight neighbours by exp(-d_perp^2 / 2 sigma^2) of their distance
             across the path as well as by opacity, so a path stays on its hair rather than
             drifting to the mean of hairs packed closer than tau_r (eyebrow hairs: median
@@ -70,6 +73,15 @@ class TraceConfig:
             0.11 mm pixels) it cost SC 0.948 / 0.991 / 0.992 -> 0.943 / 0.990 / 0.990; on the
             eyelash and stubble it changed nothing or cost 0.002 (benchmarks/README.md,
             fifteenth session).
+        retrace_mm: a bridged step (see ``bridge_mm``) that lands within this of the path of
+            the strand that consumed the points it follows, across that path, ends the path
+            instead: the path is tracing a hair that strand traced already, not its own hair
+            beside it. Without it a path seeded on points that an earlier strand's cylinder left
+            (stage I's needles scatter across a hair by about a pixel, more than r_c) bridged
+            along that strand for up to ``bridge_mm``: on the eyebrow demo's stage I output 30%
+            of the hair length lay within 0.03 mm of another strand (GT: 3%) and the groom held
+            1.68x the GT hair length (strandcap's, 2026-12-18). 0.03 mm: a third of the spacing
+            of neighbouring brow hairs, twice the scatter of a traced path. 0: off.
     """
 
     step_mm: float = 0.3
@@ -86,6 +98,7 @@ class TraceConfig:
     lateral_sigma_mm: float = 0.0
     angular_sigma_deg: float = 0.0
     max_shift_mm: float = 0.0
+    retrace_mm: float = 0.03
 
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
@@ -235,8 +248,10 @@ def _pseudo_length(k, F, P, alive, max_steps):
 
 
 @numba.njit(cache=True)
-def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
-    """Crossing-aware suppression around the accepted segment a-b (eq. 9)."""
+def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps, owner, owner_at, strand_id):
+    """Crossing-aware suppression around the accepted segment a-b (eq. 9), direction v. Each
+    point it removes records the strand that removed it (``owner``), its closest point on a-b
+    and v (``owner_at[k] = (x, y, z, vx, vy, vz)``)."""
     pts, dirs, _, order, start, keys, col_start, origin, cell, dims = F
     r_c, cos_sim, min_len, crossing_aware = P[4], P[5], P[6], P[7]
     r2 = r_c * r_c
@@ -263,6 +278,9 @@ def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
                 if ex * ex + ey * ey + ez * ez > r2:
                     continue
                 alive[k] = False  # redundant parallel support (or everything, the ablation)
+                owner[k] = strand_id
+                owner_at[k, 0], owner_at[k, 1], owner_at[k, 2] = ax + t * abx, ay + t * aby, az + t * abz
+                owner_at[k, 3], owner_at[k, 4], owner_at[k, 5] = vx, vy, vz
                 cs = abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz)
                 if crossing_aware and cs < cos_sim:
                     # a crossing candidate survives if its look-ahead reaches L_min
@@ -271,10 +289,45 @@ def _suppress(ax, ay, az, bx, by, bz, vx, vy, vz, F, P, alive, look_steps):
 
 
 @numba.njit(cache=True)
-def _trace_all(F, P, seeds, max_steps, min_strand, bridge_steps):
+def _retraces(px, py, pz, vx, vy, vz, F, P, alive, owner, owner_at, strand_id, retrace):
+    """Whether p lies within ``retrace`` (across v) of the path of another strand running
+    within tau_a of v there, as seen from the points it consumed within tau_r of p whose
+    directions are within tau_a of v."""
+    pts, dirs, _, order, start, keys, col_start, origin, cell, dims = F
+    radius, cos_a = P[1], P[2]
+    r2, t2 = radius * radius, retrace * retrace
+    ci, cj, ck = cell_of(px, py, pz, origin, cell)
+    c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
+    for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+        for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+            q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
+            for q in range(q0, q1):
+                k = order[q]
+                if alive[k] or owner[k] < 0 or owner[k] == strand_id:
+                    continue
+                ex, ey, ez = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                if ex * ex + ey * ey + ez * ez > r2:
+                    continue
+                if abs(dirs[k, 0] * vx + dirs[k, 1] * vy + dirs[k, 2] * vz) < cos_a:
+                    continue
+                if abs(owner_at[k, 3] * vx + owner_at[k, 4] * vy + owner_at[k, 5] * vz) < cos_a:
+                    continue  # that strand crosses this path here
+                ox, oy, oz = owner_at[k, 0] - px, owner_at[k, 1] - py, owner_at[k, 2] - pz
+                along = ox * vx + oy * vy + oz * vz
+                if ox * ox + oy * oy + oz * oz - along * along < t2:
+                    return True
+    return False
+
+
+@numba.njit(cache=True)
+def _trace_all(F, P, seeds, max_steps, min_strand, bridge_steps, retrace):
     pts, dirs = F[0], F[1]
     m = pts.shape[0]
     alive = np.ones(m, np.bool_)
+    # the strand that consumed each point (-1: alive, or a seed), and where and which way that
+    # strand ran past it (float32: the long beard traces ~20M points)
+    owner = np.full(m, -1, np.int32)
+    owner_at = np.zeros((m, 6), np.float32)
     look_steps = int(np.ceil(P[6] / P[0])) + 1
     out = np.empty((max(1024, m), 3))
     offsets = np.zeros(m + 1, np.int64)
@@ -302,9 +355,13 @@ def _trace_all(F, P, seeds, max_steps, min_strand, bridge_steps):
                     # if alive support follows (the strand crosses a stretch it shares)
                     ok, nx, ny, nz, ux, uy, uz = _euler_step(px, py, pz, vx, vy, vz, F, P, alive, True)
                     bridged += 1
+                    if ok and retrace > 0:
+                        # on the path of the strand that consumed these points: its hair, traced
+                        mine = (owner, owner_at, seed, retrace)
+                        ok = not _retraces(nx, ny, nz, ux, uy, uz, F, P, alive, *mine)
                 if not ok:
                     break
-                _suppress(px, py, pz, nx, ny, nz, ux, uy, uz, F, P, alive, look_steps)
+                _suppress(px, py, pz, nx, ny, nz, ux, uy, uz, F, P, alive, look_steps, owner, owner_at, seed)
                 length += np.sqrt((nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2)
                 px, py, pz, vx, vy, vz = nx, ny, nz, ux, uy, uz
                 paths[side, n, 0], paths[side, n, 1], paths[side, n, 2] = px, py, pz
@@ -366,6 +423,12 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
     )
     bridge_steps = int(np.floor(cfg.bridge_mm / cfg.step_mm + 1e-9)) if cfg.bridge_mm > 0 else 0
     out, offsets = _trace_all(
-        field, params, seeds, int(cfg.max_steps), float(cfg.min_strand_mm), bridge_steps
+        field,
+        params,
+        seeds,
+        int(cfg.max_steps),
+        float(cfg.min_strand_mm),
+        bridge_steps,
+        float(cfg.retrace_mm),
     )
     return Strands(out, offsets)
