@@ -34,7 +34,13 @@ def test_tip_on_a_strand_continues_along_it_up_to_the_neighbours_length():
     b = out.strand(1).astype(float)
     assert np.allclose(b[: s.counts[1]], s.strand(1))
     new = b[s.counts[1] :]
-    assert np.allclose(new[:, 1:], 0.0, atol=1e-6) and np.all(np.diff(new[:, 0]) > 0)  # copies of o
+    # copies of o beside it, on the tip's side: the tip is 0.05 mm off o, lengthened to side_mm
+    assert np.allclose(new[:, 1], TipConfig().side_mm, atol=1e-6) and np.allclose(new[:, 2], 0.0, atol=1e-6)
+    assert np.all(np.diff(new[:, 0]) > 0)
+    farther = continue_tips(scene((8.0, 0.2, 0.0)), TipConfig())[0].strand(1)[s.counts[1] :]
+    assert np.allclose(farther[:, 1], 0.2, atol=1e-6)  # a tip 0.2 mm off keeps its own offset
+    on_it = continue_tips(scene((8.0, 0.0, 0.0)), TipConfig())[0].strand(1)[s.counts[1] :]
+    assert np.allclose(np.hypot(on_it[:, 1], on_it[:, 2]), TipConfig().side_mm, atol=1e-6)
     # budget: median of the two lengths (20 and |b|) minus |b|
     lb = np.hypot(8.0, 0.95)
     budget = 0.5 * (20.0 + lb) - lb

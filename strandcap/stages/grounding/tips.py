@@ -4,9 +4,9 @@ Where hairs converge, stage II traces the shared stretch once: the tracer follow
 crossing-aware suppression consumes the other's Gaussians there as redundant, so that hair's
 strand stops where it meets the first one. Such a strand ends *on* another strand's middle and
 runs into it at a shallow angle; a free hair tip does not. Tip continuation extends it along
-that strand (the trusted neighbour), as step III.3 completes a flying root by following one
-backwards, by at most ``max_mm`` and never past the median length of the strands rooted near
-its own root (neighbouring hairs grow to similar lengths).
+that strand (the trusted neighbour), beside it (``TipConfig.side_mm``), as step III.3 completes
+a flying root by following one backwards, by at most ``max_mm`` and never past the median
+length of the strands rooted near its own root (neighbouring hairs grow to similar lengths).
 
 On the synthetic long beard (33,500 hairs, stage-I-like input) the traced strands held only
 86% of the hair's length; with tip continuation 92%, and the length distribution's W1 error fell
@@ -46,6 +46,14 @@ class TipConfig:
         margin_mm: the followed strand must go on at least this far beyond the meeting point.
         neighbour_root_mm: the strands rooted within this of a strand's root set its length
             budget (their median length, the strand itself included).
+        side_mm: the continuation runs beside the followed strand, not on it: a copy of its
+            points moved by the tip's offset across it at the meeting point, at least this
+            far (two converging hairs lie side by side, a hair's width apart). 0 keeps the
+            tip's own offset. Before 2026-12-18 the continuation copied the followed strand's
+            points themselves, which stacked the added length on that strand: on the
+            stage-I-like dense beard 9% of the groom's length lay on another strand (the
+            GT's: 1.6%; ``strandcap.eval.stacking``), with it 0.8%, SC unchanged. 0.06 mm,
+            twice the stacking radius and about a beard hair's width.
     """
 
     max_mm: float = 10.0
@@ -54,6 +62,7 @@ class TipConfig:
     window_mm: float = 1.5
     margin_mm: float = 1.0
     neighbour_root_mm: float = 2.0
+    side_mm: float = 0.06
 
 
 def _index_at(arc, offsets, strand, target, side="left", end=0) -> np.ndarray:
@@ -126,14 +135,38 @@ def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, 
     return k, j, stop
 
 
+def side_offset(tip: np.ndarray, at: np.ndarray, ahead: np.ndarray, side_mm: float) -> np.ndarray:
+    """``(K, 3)`` shift of a continuation: the tip's offset from the followed strand's meeting
+    point ``at`` across that strand's direction (``at`` -> ``ahead``), lengthened to at least
+    ``side_mm`` (where the tip lies on the strand, sideways along any direction across it).
+    ``tip``, ``at``, ``ahead``: ``(K, 3)``, mm."""
+    u = polyline.unit(ahead - at)
+    off = tip - at
+    off -= np.sum(off * u, 1, keepdims=True) * u
+    n = np.linalg.norm(off, axis=1)
+    flat = n < 1e-9
+    if flat.any():  # any direction across u: u x (the axis least aligned with u)
+        axis = np.eye(3)[np.argmin(np.abs(u[flat]), 1)]
+        off[flat] = polyline.unit(np.cross(u[flat], axis))
+        n[flat] = 1.0
+    scale = np.where(flat, side_mm, np.maximum(n, side_mm) / np.maximum(n, 1e-12))
+    return off * scale[:, None]
+
+
 def continue_tips(s: Strands, cfg: TipConfig) -> tuple[Strands, int]:
     """Root-first strands ``s`` with their tips continued (see the module docstring):
     ``(strands, number continued)``. The added points are copies of the followed strand's
-    (widths and colours too); roots and their mesh attributes stay as they are."""
+    (widths and colours too) moved beside it (``cfg.side_mm``); roots and their mesh
+    attributes stay as they are."""
     k, j, stop = tip_candidates(s, cfg)
     if not len(k):
         return s, 0
     o = s.offsets
+    pts = s.points.astype(np.float64)
+    arc = polyline.cumulative_arc_length(s.points, o)
+    sid = polyline.strand_index(o)
+    ahead = _index_at(arc, o, sid[j], arc[j] + cfg.window_mm)
+    shift = side_offset(pts[o[k + 1] - 1], pts[j], pts[ahead], cfg.side_mm)
     extra = np.zeros(s.n_strands, np.int64)
     extra[k] = np.maximum(stop - (j + 1), 0)
     start = np.zeros(s.n_strands, np.int64)
@@ -148,7 +181,14 @@ def continue_tips(s: Strands, cfg: TipConfig) -> tuple[Strands, int]:
     offsets = np.zeros(s.n_strands + 1, np.int64)
     np.cumsum(counts, out=offsets[1:])
     kw = {name: getattr(s, name)[idx] for name in ("widths", "colors") if getattr(s, name) is not None}
-    return s.replace(points=s.points[idx], offsets=offsets, **kw), int((extra > 0).sum())
+    moved = np.zeros((s.n_strands, 3))
+    moved[k] = shift
+    points = s.points[idx].astype(np.float64)
+    is_added = np.tile([False, True], s.n_strands)  # per gathered segment: own points, then added
+    added = np.repeat(is_added, seg_len)
+    points[added] += np.repeat(moved, extra, axis=0)
+    points = points.astype(s.points.dtype)
+    return s.replace(points=points, offsets=offsets, **kw), int((extra > 0).sum())
 
 
 def continue_tips_reference(s: Strands, cfg: TipConfig) -> Strands:
@@ -183,7 +223,15 @@ def continue_tips_reference(s: Strands, cfg: TipConfig) -> Strands:
         if best is not None:
             _, q, jj = best
             stop = int(np.searchsorted(arcs[q], arcs[q][jj] + room, side="right"))
-            p = np.vstack([p, polys[q][jj + 1 : stop]])
+            ahead = min(int(np.searchsorted(arcs[q], arcs[q][jj] + cfg.window_mm)), len(polys[q]) - 1)
+            u = polyline.unit(polys[q][ahead] - polys[q][jj])
+            off = p[-1] - polys[q][jj]
+            off = off - np.dot(off, u) * u
+            if np.linalg.norm(off) < 1e-9:
+                off = polyline.unit(np.cross(u, np.eye(3)[np.argmin(np.abs(u))])) * cfg.side_mm
+            else:
+                off = off * max(np.linalg.norm(off), cfg.side_mm) / np.linalg.norm(off)
+            p = np.vstack([p, polys[q][jj + 1 : stop] + off])
         out_polys.append(p)
     offsets = np.r_[0, np.cumsum([len(p) for p in out_polys])]
     return s.replace(points=np.concatenate(out_polys), offsets=offsets, widths=None, colors=None)
