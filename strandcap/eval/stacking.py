@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
-from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
+from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
 #: Defaults: a third of the spacing of neighbouring brow hairs (0.1-0.15 mm), twice the scatter
 #: of a traced path; tangents as the evaluation's tightest angle threshold allows.
@@ -52,6 +52,19 @@ def _segments(s: Strands):
     return p[a], p[a + 1], sid.astype(np.int64)
 
 
+def _prepare(s: Strands, spacing: float):
+    """Samples and segments of ``s`` resampled every ``spacing`` mm (see :func:`_samples`,
+    :func:`_segments`), or None where there is nothing to compare (fewer than two strands)."""
+    if s.n_strands < 2:
+        return None
+    r = s.resample(spacing=spacing)
+    pts, tan, sid = _samples(r)
+    sa, sb, ssid = _segments(r)
+    if not len(pts) or not len(sa):
+        return None
+    return pts, tan, sid, sa, sb, ssid
+
+
 @numba.njit(parallel=True, cache=True)
 def _stacked_flags(pts, tan, sid, sa, sb, ssid, grid_arrays, r, cos_max):
     """Whether each sample lies within r of another strand's segment running within the angle
@@ -63,13 +76,12 @@ def _stacked_flags(pts, tan, sid, sa, sb, ssid, grid_arrays, r, cos_max):
     r2 = r * r
     for i in numba.prange(n):
         px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-        ci, cj, ck = cell_of(px, py, pz, origin, cell)
-        c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
+        a0, a1, b0, b1, c0, c1 = cell_block(px, py, pz, origin, cell, dims)
         hit = False
-        for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+        for a in range(a0, a1):
             if hit:
                 break
-            for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+            for b in range(b0, b1):
                 if hit:
                     break
                 q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
@@ -103,13 +115,10 @@ def stacked_share(
     """Fraction of the length of ``s`` (mm) lying within ``radius_mm`` of another strand of
     ``s`` whose segment there runs within ``angle_deg`` of it (either way); 0 for fewer than
     two strands. Measured on samples every ``spacing_mm`` against the other strands' segments."""
-    if s.n_strands < 2:
+    prepared = _prepare(s, spacing_mm)
+    if prepared is None:
         return 0.0
-    r = s.resample(spacing=spacing_mm)
-    pts, tan, sid = _samples(r)
-    sa, sb, ssid = _segments(r)
-    if not len(pts) or not len(sa):
-        return 0.0
+    pts, tan, sid, sa, sb, ssid = prepared
     half = 0.5 * float(np.linalg.norm(sb - sa, axis=1).max())
     # a segment within r of a sample has its midpoint within r + half its length
     grid = PointGrid(0.5 * (sa + sb), radius_mm + half)
@@ -134,13 +143,10 @@ def stacked_share_reference(
     spacing_mm: float = STACK_SPACING_MM,
 ) -> float:
     """Plain numpy version of :func:`stacked_share` (a KD-tree over segment midpoints)."""
-    if s.n_strands < 2:
+    prepared = _prepare(s, spacing_mm)
+    if prepared is None:
         return 0.0
-    r = s.resample(spacing=spacing_mm)
-    pts, tan, sid = _samples(r)
-    sa, sb, ssid = _segments(r)
-    if not len(pts) or not len(sa):
-        return 0.0
+    pts, tan, sid, sa, sb, ssid = prepared
     d = sb - sa
     ln = np.linalg.norm(d, axis=1)
     reach = radius_mm + 0.5 * float(ln.max())

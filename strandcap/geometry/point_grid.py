@@ -109,6 +109,17 @@ def cell_of(x, y, z, origin, cell):
 
 
 @numba.njit(cache=True, inline="always")
+def cell_block(x, y, z, origin, cell, dims):
+    """The 3^3 block of cells around the point (x, y, z), clipped to the grid: column ranges
+    ``a0..a1 - 1``, ``b0..b1 - 1`` and the cell range ``c0..c1`` along the last axis (inclusive,
+    as :func:`cell_span` takes it)."""
+    ci, cj, ck = cell_of(x, y, z, origin, cell)
+    a0, a1 = max(ci - 1, 0), min(ci + 2, dims[0])
+    b0, b1 = max(cj - 1, 0), min(cj + 2, dims[1])
+    return a0, a1, b0, b1, max(ck - 1, 0), min(ck + 1, dims[2] - 1)
+
+
+@numba.njit(cache=True, inline="always")
 def _lower_bound(keys, lo, hi, key):
     while lo < hi:
         mid = (lo + hi) >> 1

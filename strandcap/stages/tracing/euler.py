@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from strandcap.core import Strands
-from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
+from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 from strandcap.stages.tracing.filtering import OrientedPoints
 
 
@@ -165,10 +165,9 @@ def _neighbours_mean(qx, qy, qz, vx, vy, vz, F, P, alive, any_point):
     inv_2s2 = 0.5 / (lateral * lateral) if lateral > 0 else 0.0
     sw = mx = my = mz = dx = dy = dz = 0.0
     count = 0
-    ci, cj, ck = cell_of(qx, qy, qz, origin, cell)
-    c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
-    for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
-        for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+    a0, a1, b0, b1, c0, c1 = cell_block(qx, qy, qz, origin, cell, dims)
+    for a in range(a0, a1):
+        for b in range(b0, b1):
             q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
             for q in range(q0, q1):
                 k = order[q]
@@ -296,10 +295,9 @@ def _retraces(px, py, pz, vx, vy, vz, F, P, alive, owner, owner_at, strand_id, r
     pts, dirs, _, order, start, keys, col_start, origin, cell, dims = F
     radius, cos_a = P[1], P[2]
     r2, t2 = radius * radius, retrace * retrace
-    ci, cj, ck = cell_of(px, py, pz, origin, cell)
-    c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
-    for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
-        for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+    a0, a1, b0, b1, c0, c1 = cell_block(px, py, pz, origin, cell, dims)
+    for a in range(a0, a1):
+        for b in range(b0, b1):
             q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
             for q in range(q0, q1):
                 k = order[q]

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from strandcap.core import GaussianSet
-from strandcap.geometry.point_grid import PointGrid, cell_of, cell_span
+from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
 
 @dataclass
@@ -189,10 +189,9 @@ def _mean_shift_step(
         sw = w0
         spx, spy, spz = w0 * px, w0 * py, w0 * pz
         sdx, sdy, sdz = w0 * dx, w0 * dy, w0 * dz
-        ci, cj, ck = cell_of(px, py, pz, origin, cell)
-        c0, c1 = max(ck - 1, 0), min(ck + 1, dims[2] - 1)
-        for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
-            for b in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+        a0, a1, b0, b1, c0, c1 = cell_block(px, py, pz, origin, cell, dims)
+        for a in range(a0, a1):
+            for b in range(b0, b1):
                 q0, q1 = cell_span(keys, cell_start, col_start, dims, a, b, c0, c1)
                 for k in range(q0, q1):
                     if k == i:
