@@ -35,6 +35,15 @@ def gather_index(offsets: np.ndarray, select: np.ndarray) -> tuple[np.ndarray, n
     return np.repeat(starts, counts) + within, new_offsets
 
 
+def segment_starts(offsets: np.ndarray) -> np.ndarray:
+    """Index of the first point of every segment ``(P - S,)``: each point but its strand's last
+    (segment ``i`` runs from point ``starts[i]`` to ``starts[i] + 1``)."""
+    n = int(offsets[-1]) if len(offsets) else 0
+    last = np.zeros(n, bool)
+    last[np.asarray(offsets[1:]) - 1] = True
+    return np.flatnonzero(~last)
+
+
 def segment_lengths(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Length of the segment that *ends* at each point ``(P,)``; 0 at each strand's first point."""
     if points.shape[0] == 0:

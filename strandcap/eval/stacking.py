@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
-from strandcap.core import Strands
+from strandcap.core import Strands, polyline
 from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
 #: Defaults: a third of the spacing of neighbouring brow hairs (0.1-0.15 mm), twice the scatter
@@ -44,9 +44,7 @@ def _samples(r: Strands):
 
 def _segments(s: Strands):
     """Segment starts ``(E, 3)``, ends ``(E, 3)`` and strand ids ``(E,)`` of ``s``."""
-    last = np.zeros(s.n_points, bool)
-    last[s.offsets[1:] - 1] = True
-    a = np.flatnonzero(~last)
+    a = polyline.segment_starts(s.offsets)
     sid = np.repeat(np.arange(s.n_strands), s.counts)[a]
     p = np.asarray(s.points, np.float64)
     return p[a], p[a + 1], sid.astype(np.int64)

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from strandcap.core import polyline
+
 
 @numba.njit(cache=True, nogil=True)
 def _raster(p0, p1, z0, z1, half_w, mesh_depth, eps, min_cover, log_t, angle, depth):
@@ -82,9 +84,7 @@ def rasterize_strands(
     """
     h, w = mesh_depth.shape
     uv, z = cameras.project(strands.points, cam)
-    last = np.zeros(strands.n_points, bool)
-    last[strands.offsets[1:] - 1] = True
-    a = np.flatnonzero(~last)
+    a = polyline.segment_starts(strands.offsets)
     b = a + 1
     widths = strands.widths if strands.widths is not None else np.full(strands.n_points, default_width)
     f = cameras.Ks[cam, 0, 0]

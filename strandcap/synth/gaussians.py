@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from strandcap.core import GaussianSet, HeadMesh, Strands
+from strandcap.core import GaussianSet, HeadMesh, Strands, polyline
 from strandcap.core.gaussians import matrix_to_quat
 
 
@@ -83,9 +83,7 @@ def gaussians_from_strands(
     cfg = config or StageILikeConfig()
     rng = np.random.default_rng(seed)
     s = strands.resample(spacing=cfg.spacing_mm)
-    last = np.zeros(s.n_points, bool)
-    last[s.offsets[1:] - 1] = True
-    a = np.flatnonzero(~last)
+    a = polyline.segment_starts(s.offsets)
     p0, p1 = s.points[a].astype(np.float64), s.points[a + 1].astype(np.float64)
     centres = 0.5 * (p0 + p1)
     axis = p1 - p0

@@ -96,11 +96,13 @@ def length_budget(s: Strands, radius_mm: float) -> np.ndarray:
     return 0.5 * (vals[start + (cnt - 1) // 2] + vals[start + cnt // 2])
 
 
-def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The continuation of each extended strand: ``(strands [K], meeting point [K], stop [K])``;
-    strand ``k`` gains the followed strand's points ``meeting + 1 .. stop - 1`` (indices into
-    ``s.points``; none where the budget is under one of its steps)."""
-    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, ...]:
+    """The continuation of each extended strand: ``(strands [K], meeting point [K], stop [K],
+    ahead [K])``; strand ``k`` gains the followed strand's points ``meeting + 1 .. stop - 1``
+    (indices into ``s.points``; none where the budget is under one of its steps), and the
+    followed strand's direction there runs from the meeting point to point ``ahead``
+    (``cfg.window_mm`` on)."""
+    empty = (np.zeros(0, np.int64),) * 4
     n = s.n_strands
     if cfg.max_mm <= 0 or n < 2:
         return empty
@@ -121,18 +123,18 @@ def tip_candidates(s: Strands, cfg: TipConfig) -> tuple[np.ndarray, np.ndarray, 
     ahead = _index_at(arc, o, other, arc[j] + cfg.window_mm)
     turn = np.degrees(np.arccos(np.clip(np.sum(out[k] * polyline.unit(pts[ahead] - pts[j]), 1), -1.0, 1.0)))
     good = turn <= cfg.angle_deg
-    k, j, turn = k[good], j[good], turn[good]
+    k, j, turn, ahead = k[good], j[good], turn[good], ahead[good]
     if not len(k):
         return empty
     first = np.lexsort((j, turn, k))  # per tip: the smallest turn, then the lowest index
-    k, j = k[first], j[first]
+    k, j, ahead = k[first], j[first], ahead[first]
     lead = np.r_[True, k[1:] != k[:-1]]
-    k, j = k[lead], j[lead]
+    k, j, ahead = k[lead], j[lead], ahead[lead]
     budget = np.minimum(cfg.max_mm, length_budget(s, cfg.neighbour_root_mm)[k] - length[k])
     take = budget > 1e-9
-    k, j = k[take], j[take]
+    k, j, ahead = k[take], j[take], ahead[take]
     stop = _index_at(arc, o, sid[j], arc[j] + budget[take], side="right", end=1)
-    return k, j, stop
+    return k, j, stop, ahead
 
 
 def side_offset(tip: np.ndarray, at: np.ndarray, ahead: np.ndarray, side_mm: float) -> np.ndarray:
@@ -158,14 +160,11 @@ def continue_tips(s: Strands, cfg: TipConfig) -> tuple[Strands, int]:
     ``(strands, number continued)``. The added points are copies of the followed strand's
     (widths and colours too) moved beside it (``cfg.side_mm``); roots and their mesh
     attributes stay as they are."""
-    k, j, stop = tip_candidates(s, cfg)
+    k, j, stop, ahead = tip_candidates(s, cfg)
     if not len(k):
         return s, 0
     o = s.offsets
     pts = s.points.astype(np.float64)
-    arc = polyline.cumulative_arc_length(s.points, o)
-    sid = polyline.strand_index(o)
-    ahead = _index_at(arc, o, sid[j], arc[j] + cfg.window_mm)
     shift = side_offset(pts[o[k + 1] - 1], pts[j], pts[ahead], cfg.side_mm)
     extra = np.zeros(s.n_strands, np.int64)
     extra[k] = np.maximum(stop - (j + 1), 0)
