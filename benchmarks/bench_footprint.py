@@ -130,6 +130,7 @@ def main() -> None:
                 "value": f"{cells}; {s.n_strands} strands ({gt.n_strands} GT), total length "
                 f"{s.arc_lengths().sum() / 1e3:.1f} m ({gt.arc_lengths().sum() / 1e3:.1f} m GT), "
                 f"stacked {100 * ev.stacked_share:.1f}% (GT {100 * ev.gt_stacked_share:.1f}%), "
+                f"chained {100 * ev.chained_share:.1f}% of the strands, "
                 f"W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
             }
         )

@@ -161,8 +161,12 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
 
 
 def stacked_text(ev) -> str:
-    """The groom's stacked share (``strandcap.eval.stacking``) beside the GT's."""
-    return f"stacked {100 * ev.stacked_share:.1f}% (GT {100 * ev.gt_stacked_share:.1f}%)"
+    """The groom's stacked share (``strandcap.eval.stacking``) beside the GT's, its chained
+    share (``strandcap.eval.chaining``) and its length distribution's distance from the GT's."""
+    return (
+        f"stacked {100 * ev.stacked_share:.1f}% (GT {100 * ev.gt_stacked_share:.1f}%), "
+        f"chained {100 * ev.chained_share:.1f}% of the strands, length W1 {ev.length_wasserstein_mm:.2f} mm"
+    )
 
 
 def retrace_rows(skin, q):

@@ -373,9 +373,11 @@ def build_report(
             f"length W1 {metrics['length_wasserstein_mm']:.3f} mm, "
             f"histogram L1 {metrics['length_hist_l1']:.3f}; stacked on another strand (within 0.03 mm) "
             f"{metrics.get('stacked_share', float('nan')):.1%} of the length "
-            f"(ground truth {metrics.get('gt_stacked_share', float('nan')):.1%}). F1 and SC as in the "
-            f"paper (section 4), at its thresholds for the region; neither sees a hair traced twice, "
-            f"the stacked share does.</p>"
+            f"(ground truth {metrics.get('gt_stacked_share', float('nan')):.1%}); chained (running "
+            f"from one hair's end on along another's) {metrics.get('chained_share', float('nan')):.1%} "
+            f"of the strands. F1 and SC as in the paper (section 4), at its thresholds for the region; "
+            f"neither sees a hair traced twice nor two hairs joined into one strand, the stacked and "
+            f"chained shares do.</p>"
         )
         if metrics.get("support"):
             from strandcap.eval.support import SupportBound

@@ -45,6 +45,22 @@ def test_a_groom_with_every_hair_twice_scores_perfectly_but_twice_the_length():
     assert ev.gt_stacked_share == pytest.approx(0.0)
 
 
+def test_hairs_joined_end_to_end_score_perfectly_but_show_as_chained():
+    # each pair of hairs on one line, the second rooted 0.3 mm past the first one's tip: one
+    # strand through both covers both, so SC cannot see the join; the chained share does
+    first = [np.c_[np.linspace(0, 5, 51), np.full(51, 1.5 * i), np.zeros(51)] for i in range(10)]
+    second = [np.c_[np.linspace(5.3, 9, 38), np.full(38, 1.5 * i), np.zeros(38)] for i in range(10)]
+    gt = Strands.from_list(first + second)
+    joined = Strands.from_list(
+        [np.c_[np.linspace(0, 9, 91), np.full(91, 1.5 * i), np.zeros(91)] for i in range(10)]
+    )
+    ev = evaluate(joined, gt, region="eyebrow")
+    assert [s.sc for s in ev.scores] == pytest.approx([1.0, 1.0, 1.0], abs=0.02)
+    assert (ev.chained_share, ev.hand_overs) == (1.0, 10)
+    assert "chained" in format_table(ev)
+    assert evaluate(gt, gt, region="eyebrow").chained_share == 0.0
+
+
 def test_an_evaluation_record_from_before_the_length_ratio_still_reads():
     d = evaluate(wavy_strands(), wavy_strands(), region="eyebrow").to_dict()
     del d["total_length_ratio"]

@@ -33,6 +33,7 @@ import numpy as np
 from strandcap.core import Strands
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
+from strandcap.eval.chaining import chaining
 from strandcap.eval.stacking import stacked_share
 from strandcap.geometry.curves import resample_spacing
 
@@ -70,7 +71,10 @@ class Evaluation:
     ``stacked_share`` / ``gt_stacked_share``: the fraction of the predicted / GT length lying
     on another strand of the same set (within 0.03 mm, tangents within 20 deg;
     :mod:`strandcap.eval.stacking`), which shows the duplicates themselves (NaN in older
-    records)."""
+    records). ``chained_share`` / ``hand_overs``: the fraction of predicted strands that run
+    from one GT hair's end on along another hair from that one's end, and how many such
+    hand-overs there are (:mod:`strandcap.eval.chaining`, labelled at the tightest threshold):
+    SC does not see two hairs joined into one strand either (NaN / -1 in older records)."""
 
     scores: list[ThresholdScore]
     n_pred: int
@@ -82,6 +86,8 @@ class Evaluation:
     total_length_ratio: float = float("nan")
     stacked_share: float = float("nan")
     gt_stacked_share: float = float("nan")
+    chained_share: float = float("nan")
+    hand_overs: int = -1
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -239,6 +245,13 @@ def _thresholds(thresholds, region):
 
 def _evaluation(scores, pred, gt, h) -> Evaluation:
     lp, lg = pred.arc_lengths(), gt.arc_lengths()
+    tight = min(scores, key=lambda x: (x.distance_mm, x.angle_deg)) if scores else None
+    chains = None
+    if tight and gt.n_strands:
+        # samples as fine as the labelling radius, but no finer than 0.25 mm (the beards label at
+        # 0.5 mm: the long beard then takes a quarter of the time of 0.1 mm samples)
+        spacing = min(tight.distance_mm, 0.25)
+        chains = chaining(pred, gt, tight.distance_mm, tight.angle_deg, spacing_mm=spacing)
     return Evaluation(
         scores=scores,
         n_pred=pred.n_strands,
@@ -250,6 +263,8 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
         total_length_ratio=float(lp.sum() / lg.sum()) if lg.sum() > 0 else float("nan"),
         stacked_share=stacked_share(pred),
         gt_stacked_share=stacked_share(gt),
+        chained_share=chains.chained_share if chains else float("nan"),
+        hand_overs=chains.hand_overs if chains else -1,
     )
 
 
@@ -372,5 +387,9 @@ def format_table(ev: Evaluation, title: str = "") -> str:
     lines.append(
         f"stacked (on another strand within 0.03 mm): {ev.stacked_share:.1%} of the predicted length, "
         f"{ev.gt_stacked_share:.1%} of the GT's"
+    )
+    lines.append(
+        f"chained (from one hair's end on along another's): {ev.chained_share:.1%} of the predicted "
+        f"strands, {ev.hand_overs} hand-overs"
     )
     return "\n".join(lines)
