@@ -6,6 +6,7 @@
     .venv/bin/python benchmarks/bench_tracing.py ceiling    # the quality rows on noise-free Gaussians
     .venv/bin/python benchmarks/bench_tracing.py calibrated # ... with defects as strandcap's stage I's
     .venv/bin/python benchmarks/bench_tracing.py retrace    # the tracer's retrace test on and off
+    .venv/bin/python benchmarks/bench_tracing.py chains     # strands joining hairs end to end
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
@@ -21,7 +22,10 @@ gives (benchmarks/README.md, sixteenth session): fewer missing stretches, noisie
 quality row also gives stage I's support bound (``strandcap.eval.support``). The ablations end
 with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean difference and its
 standard error), on the default generator and on one whose fainter needles err more. The
-retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``).
+retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``). The
+chains rows give each groom's chained share (strands that run from one hair's end on along
+another's, ``strandcap.eval.chaining``), the scores of the same strands cut at those hand-overs,
+and on the eyebrow shorter TipLink reaches.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
-from strandcap.eval import evaluate, sc_breakdown  # noqa: E402
+from strandcap.eval import THRESHOLDS, evaluate, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
@@ -88,6 +92,9 @@ NOISE_FREE = StageILikeConfig(
 #: 7 deg of axis noise gives a median error of about 6 deg.
 CALIBRATED = replace(StageILikeConfig(), missing_fraction=0.01, direction_noise_deg=7.0)
 
+
+#: the tightest threshold per region (distance, angle): where the chained share labels hairs
+THRESHOLDS_TIGHT = {hair: THRESHOLDS[hair][0] for hair in ("eyebrow", "eyelash", "beard", "mustache")}
 
 NOISE_NAMES = {id(NOISE_FREE): " (noise-free)", id(CALIBRATED): " (calibrated to stage I)"}
 
@@ -192,6 +199,44 @@ def retrace_rows(skin, q):
                     "evaluation": ev.to_dict(),
                 }
             )
+    return rows
+
+
+def chain_rows(skin, q):
+    """Chained strands (``strandcap.eval.chaining``): per groom, the production output, the same
+    output cut at every hand-over (``cut_at_hand_overs``: what the chains buy in F1 / SC), and on
+    the eyebrow TipLink's reach (``StitchConfig.link_mm``) against the chaining it causes."""
+    from strandcap.eval.chaining import cut_at_hand_overs, labelling
+
+    rows = []
+    for groom, count in (("eyebrow", None), ("eyelash", None), ("beard", None), ("long_beard", 5000)):
+        hair = STYLES[groom].hair_type
+        gt = make_groom(groom, skin, seed=0, count=count)
+        g = gaussians_from_strands(gt, skin, seed=0)
+        tcfg = TracingConfig(region=hair)
+        arms = [("production", tcfg)]
+        if groom == "eyebrow":
+            for link in (2.0, 1.5):
+                shorter = replace(tcfg.stitch_config(), link_mm=link)
+                arms.append((f"link_mm {link:g}", replace(tcfg, stitch=shorter)))
+        for name, cfg in arms:
+            s, _ = pipeline(g, skin, q, hair, tracing=cfg)
+            tight = THRESHOLDS_TIGHT[hair]
+            variants = [(name, s)]
+            if name == "production":
+                cut = cut_at_hand_overs(s, gt, **labelling(*tight))
+                variants.append(("production cut at its hand-overs", cut))
+            for label, x in variants:
+                ev = evaluate(x, gt, region=hair)
+                rows.append(
+                    {
+                        "benchmark": f"{groom}{'' if count is None else f' {count}'}: {label}",
+                        "value": f"F1, SC {fmt_scores(ev)}; {x.n_strands} strands (GT {gt.n_strands}), "
+                        f"length {ev.total_length_ratio:.2f}x, {ev.hand_overs} hand-overs, "
+                        + stacked_text(ev),
+                        "evaluation": ev.to_dict(),
+                    }
+                )
     return rows
 
 
@@ -503,7 +548,7 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace")
+    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace", "chains")
     unknown = [w for w in what if w not in parts]
     if unknown:
         raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
@@ -524,6 +569,8 @@ def main():
         rows.append(quality_row("long_beard", skin, q, CALIBRATED, count=5000))
     if "retrace" in what:
         rows += retrace_rows(skin, q)
+    if "chains" in what:
+        rows += chain_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 

@@ -41,6 +41,14 @@ CHAIN_MIN_RUN_MM = 1.0
 CHAIN_END_MM = 1.0
 
 
+def labelling(distance_mm: float, angle_deg: float) -> dict:
+    """The keyword arguments :func:`chaining` and :func:`cut_at_hand_overs` take to label at an
+    evaluation threshold: its distance and angle, samples as fine as the distance but no finer
+    than 0.25 mm (the beards label at 0.5 mm; their long beard then takes a quarter of the time
+    of 0.1 mm samples). :func:`strandcap.eval.evaluate` labels at its tightest threshold so."""
+    return {"radius_mm": distance_mm, "angle_deg": angle_deg, "spacing_mm": min(distance_mm, 0.25)}
+
+
 @dataclass
 class ChainStats:
     """How many predicted strands join GT hairs end to end.

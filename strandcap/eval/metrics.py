@@ -33,7 +33,7 @@ import numpy as np
 from strandcap.core import Strands
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
-from strandcap.eval.chaining import chaining
+from strandcap.eval.chaining import chaining, labelling
 from strandcap.eval.stacking import stacked_share
 from strandcap.geometry.curves import resample_spacing
 
@@ -248,10 +248,7 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
     tight = min(scores, key=lambda x: (x.distance_mm, x.angle_deg)) if scores else None
     chains = None
     if tight and gt.n_strands:
-        # samples as fine as the labelling radius, but no finer than 0.25 mm (the beards label at
-        # 0.5 mm: the long beard then takes a quarter of the time of 0.1 mm samples)
-        spacing = min(tight.distance_mm, 0.25)
-        chains = chaining(pred, gt, tight.distance_mm, tight.angle_deg, spacing_mm=spacing)
+        chains = chaining(pred, gt, **labelling(tight.distance_mm, tight.angle_deg))
     return Evaluation(
         scores=scores,
         n_pred=pred.n_strands,
