@@ -535,7 +535,8 @@ def scale(skin):
                 "benchmark": f"{label}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}); "
                 + ", ".join(f"{k} {v:.1f} s" for k, v in rec["timings_s"].items()),
                 "value": f"stages II+III {compute:.0f} s (command {wall:.0f} s incl. reading/writing), "
-                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}" + support,
+                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}; "
+                f"{stacked_text(ev)}" + support,
                 "goal": f"< {limit:.0f} s" + (", < 8 GB" if limit > 100 else ""),
                 "ok": wall < limit and (peak < 8192 or limit < 100),
                 "evaluation": ev.to_dict(),
