@@ -49,6 +49,48 @@ from strandcap.stages.tracing import (  # noqa: E402
 )
 
 
+def chain_picture(s, gt, cap, q, region: str, path: Path) -> None:
+    """Three panels from the capture's first view: the ground truth; ``s`` with its chained
+    strands (``strandcap.eval.chaining``) red and the rest green; ``s`` cut at its hand-overs."""
+    import cv2
+    import numpy as np
+
+    from strandcap.eval.chaining import cut_at_hand_overs, labelling, strand_hand_overs
+    from strandcap.eval.metrics import THRESHOLDS
+    from strandcap.io.images import write_image
+    from strandcap.render.preview import render_preview
+
+    kw = labelling(*THRESHOLDS[region][0])
+    pieces = cut_at_hand_overs(s, gt, **kw)
+    count = strand_hand_overs(s, gt, **kw)
+    red, green, grey = [0.85, 0.1, 0.1], [0.1, 0.55, 0.15], [0.25, 0.25, 0.25]
+    # crop every panel to the ground truth's box in that view, with a margin
+    uv = np.asarray(cap.cameras.project(np.asarray(gt.points, np.float64), 0)[0])
+    w, h = int(cap.cameras.widths[0]), int(cap.cameras.heights[0])
+    (u0, v0), (u1, v1) = uv.min(0), uv.max(0)
+    pad = 0.08 * max(u1 - u0, v1 - v0)
+    box = (
+        slice(int(max(v0 - pad, 0)), int(min(v1 + pad, h))),
+        slice(int(max(u0 - pad, 0)), int(min(u1 + pad, w))),
+    )
+    panels = []
+    for title, strands, colors in (
+        (f"ground truth: {gt.n_strands} hairs", gt, np.tile(grey, (gt.n_strands, 1))),
+        (
+            f"strands: {s.n_strands}, red = chained ({int((count > 0).sum())})",
+            s,
+            np.where((count > 0)[:, None], red, green),
+        ),
+        (f"cut at the hand-overs: {pieces.n_strands}", pieces, np.tile(green, (pieces.n_strands, 1))),
+    ):
+        img = render_preview(cap.cameras, 0, cap.mesh, strands, strand_colors=np.asarray(colors), query=q)
+        img = np.ascontiguousarray((img[box] * 255).astype(np.uint8))
+        cv2.putText(img, title, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        panels.append(img)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_image(path, np.hstack(panels).astype(np.float32) / 255.0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("run", type=Path)
@@ -62,6 +104,14 @@ def main() -> None:
         metavar="FIELD=VALUE",
         help="also run the production arm with this TracingConfig field changed, e.g. "
         "stitch.link_lateral_mm=0 (repeatable; each is its own arm)",
+    )
+    ap.add_argument(
+        "--chain-picture",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="also draw the ground truth, the production arm's strands with the chained ones in "
+        "red, and those strands cut at their hand-overs (strandcap.eval.chaining), from the first view",
     )
     a = ap.parse_args()
     g = read_gaussians(a.run / "gaussians.ply")
@@ -121,6 +171,8 @@ def main() -> None:
         s = smooth_after_grounding(s, cfg)  # step II.4, as reconstruct runs it
         sec = time.perf_counter() - t
         ev = evaluate(s, gt, region=a.region)
+        if a.chain_picture is not None and name == "footprint-adapted, directions from the maps":
+            chain_picture(s, gt, cap, q, a.region, a.chain_picture)
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
         cells += "; P/R at the loosest " + f"{ev.scores[-1].precision:.3f}/{ev.scores[-1].recall:.3f}"
         cells += "; root accuracy " + "/".join(f"{x.root_accuracy:.3f}" for x in ev.scores)

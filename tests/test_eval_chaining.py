@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from strandcap.core import Strands
-from strandcap.eval.chaining import chaining, chaining_reference, cut_at_hand_overs
+from strandcap.eval.chaining import chaining, chaining_reference, cut_at_hand_overs, strand_hand_overs
 
 
 def line(start, direction, length, n=51):
@@ -36,8 +36,10 @@ def test_a_strand_running_from_one_hair_on_along_the_next_is_one_hand_over(count
 def test_three_hairs_in_a_row_are_two_hand_overs_of_one_strand(count):
     hair_c = line([10.3, 0, 0], [1, 0, 0], 4.0)
     gt = Strands.from_list([HAIR_A, HAIR_B, hair_c])
-    got = count(Strands.from_list([line([0, 0, 0], [1, 0, 0], 14.3, 144), HAIR_A + [0, 5, 0]]), gt)
+    pred = Strands.from_list([line([0, 0, 0], [1, 0, 0], 14.3, 144), HAIR_A + [0, 5, 0]])
+    got = count(pred, gt)
     assert (got.n_strands, got.chained_strands, got.hand_overs) == (2, 1, 2)
+    assert strand_hand_overs(pred, gt).tolist() == [2, 0]
 
 
 @pytest.mark.parametrize("count", [chaining, chaining_reference])

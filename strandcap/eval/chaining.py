@@ -252,6 +252,21 @@ def _stats(count: np.ndarray) -> ChainStats:
     return ChainStats(n, chained, int(count.sum()), chained / n if n else 0.0)
 
 
+def strand_hand_overs(
+    pred: Strands,
+    gt: Strands,
+    radius_mm: float = 0.1,
+    angle_deg: float = 10.0,
+    spacing_mm: float = CHAIN_SPACING_MM,
+    min_run_mm: float = CHAIN_MIN_RUN_MM,
+    end_mm: float = CHAIN_END_MM,
+) -> np.ndarray:
+    """``(S,)`` int64: the number of hand-overs along each strand of ``pred`` (see
+    :func:`chaining`); > 0 marks a chained strand, e.g. to draw it."""
+    _, _, count, _ = _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, False)
+    return count
+
+
 def chaining(
     pred: Strands,
     gt: Strands,
@@ -264,8 +279,7 @@ def chaining(
     """How many strands of ``pred`` join hairs of ``gt`` end to end (see the module's
     docstring; lengths in mm, angles in degrees). The defaults label at the eyebrow's tightest
     evaluation threshold (0.1 mm, 10 deg); :func:`strandcap.eval.evaluate` passes the region's."""
-    _, _, count, _ = _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, False)
-    return _stats(count)
+    return _stats(strand_hand_overs(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm))
 
 
 def chaining_reference(
