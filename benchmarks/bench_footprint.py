@@ -55,14 +55,14 @@ def chain_picture(s, gt, cap, q, region: str, path: Path) -> None:
     import cv2
     import numpy as np
 
-    from strandcap.eval.chaining import cut_at_hand_overs, labelling, strand_hand_overs
+    from strandcap.eval.chaining import ChainLabels, cut_at_hand_overs, strand_hand_overs
     from strandcap.eval.metrics import THRESHOLDS
     from strandcap.io.images import write_image
     from strandcap.render.preview import render_preview
 
-    kw = labelling(*THRESHOLDS[region][0])
-    pieces = cut_at_hand_overs(s, gt, **kw)
-    count = strand_hand_overs(s, gt, **kw)
+    labels = ChainLabels.at(*THRESHOLDS[region][0])
+    pieces = cut_at_hand_overs(s, gt, labels)
+    count = strand_hand_overs(s, gt, labels)
     red, green, grey = [0.85, 0.1, 0.1], [0.1, 0.55, 0.15], [0.25, 0.25, 0.25]
     # crop every panel to the ground truth's box in that view, with a margin
     uv = np.asarray(cap.cameras.project(np.asarray(gt.points, np.float64), 0)[0])

@@ -206,7 +206,7 @@ def chain_rows(skin, q):
     """Chained strands (``strandcap.eval.chaining``): per groom, the production output, the same
     output cut at every hand-over (``cut_at_hand_overs``: what the chains buy in F1 / SC), and on
     the eyebrow TipLink's reach (``StitchConfig.link_mm``) against the chaining it causes."""
-    from strandcap.eval.chaining import cut_at_hand_overs, labelling
+    from strandcap.eval.chaining import ChainLabels, cut_at_hand_overs
 
     rows = []
     for groom, count in (("eyebrow", None), ("eyelash", None), ("beard", None), ("long_beard", 5000)):
@@ -224,7 +224,7 @@ def chain_rows(skin, q):
             tight = THRESHOLDS_TIGHT[hair]
             variants = [(name, s)]
             if name == "production":
-                cut = cut_at_hand_overs(s, gt, **labelling(*tight))
+                cut = cut_at_hand_overs(s, gt, ChainLabels.at(*tight))
                 variants.append(("production cut at its hand-overs", cut))
             for label, x in variants:
                 ev = evaluate(x, gt, region=hair)

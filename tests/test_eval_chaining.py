@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from strandcap.core import Strands
-from strandcap.eval.chaining import chaining, chaining_reference, cut_at_hand_overs, strand_hand_overs
+from strandcap.eval.chaining import (
+    ChainLabels,
+    chaining,
+    chaining_reference,
+    cut_at_hand_overs,
+    strand_hand_overs,
+)
 
 
 def line(start, direction, length, n=51):
@@ -92,6 +98,7 @@ def test_compiled_pass_matches_the_reference_on_a_random_groom():
     pred += [h + rng.normal(0, 0.02, h.shape) for h in hairs[60:]]
     s = Strands.from_list(pred)
     for radius, angle in ((0.1, 10.0), (0.3, 30.0)):
-        fast, ref = chaining(s, gt, radius, angle), chaining_reference(s, gt, radius, angle)
-        assert fast == ref
-    assert chaining(s, gt, 0.3, 30.0).hand_overs > 0
+        labels = ChainLabels(radius_mm=radius, angle_deg=angle)
+        assert chaining(s, gt, labels) == chaining_reference(s, gt, labels)
+    assert chaining(s, gt, ChainLabels(radius_mm=0.3, angle_deg=30.0)).hand_overs > 0
+    assert ChainLabels.at(0.5, 20.0) == ChainLabels(radius_mm=0.5, angle_deg=20.0, spacing_mm=0.25)

@@ -8,10 +8,10 @@ and simulation applications assume one strand per hair).
 
 Each predicted strand, resampled every ``spacing_mm``, is labelled sample by sample with the GT
 hair nearest to it (the nearest GT segment within ``radius_mm`` whose tangent is within
-``angle_deg``, either way; unlabelled beyond). Runs of one hair at least ``min_run_mm`` long are
-kept (shorter ones, and unlabelled samples, are passed over, so a path that wavers between two
-touching hairs is one run). A *hand-over* is a place where one kept run follows another of a
-different hair, the first ending within ``end_mm`` of an end of its hair and the second
+``angle_deg``, either way; unlabelled beyond; :class:`ChainLabels`). Runs of one hair at least
+``min_run_mm`` long are kept (shorter ones, and unlabelled samples, are passed over, so a path
+that wavers between two touching hairs is one run). A *hand-over* is a place where one kept run
+follows another of a different hair, the first ending within ``end_mm`` of an end of its hair and the second
 starting within ``end_mm`` of an end of its own: the strand leaves one hair where that hair
 ends and goes on along another from where that one ends. A path that changes hairs mid-way
 (what SC does penalise) is not a hand-over.
@@ -31,22 +31,38 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
+from strandcap.eval._kernels import segment_near
 from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
-#: Defaults: samples every 0.1 mm; a run must span 1 mm (several brow hair widths, beyond the
-#: wavering of a path between touching hairs); a run ending or starting within 1 mm of a hair's
-#: end is at that end (stage I's Gaussians thin out over the last few tenths of a millimetre).
-CHAIN_SPACING_MM = 0.1
-CHAIN_MIN_RUN_MM = 1.0
-CHAIN_END_MM = 1.0
 
+@dataclass(frozen=True)
+class ChainLabels:
+    """How predicted samples are labelled with GT hairs, and what counts as a hand-over.
 
-def labelling(distance_mm: float, angle_deg: float) -> dict:
-    """The keyword arguments :func:`chaining` and :func:`cut_at_hand_overs` take to label at an
-    evaluation threshold: its distance and angle, samples as fine as the distance but no finer
-    than 0.25 mm (the beards label at 0.5 mm; their long beard then takes a quarter of the time
-    of 0.1 mm samples). :func:`strandcap.eval.evaluate` labels at its tightest threshold so."""
-    return {"radius_mm": distance_mm, "angle_deg": angle_deg, "spacing_mm": min(distance_mm, 0.25)}
+    Attributes:
+        radius_mm: a sample takes the nearest GT segment within this (0.1 mm: the eyebrow's
+            tightest evaluation threshold).
+        angle_deg: ... whose tangent is within this of the sample's, either way (10 deg).
+        spacing_mm: both sets are resampled every this (0.1 mm).
+        min_run_mm: runs of one hair shorter than this are passed over (1 mm: several brow
+            hair widths, beyond the wavering of a path between touching hairs).
+        end_mm: a run ending or starting within this of a hair's end is at that end (1 mm:
+            stage I's Gaussians thin out over the last few tenths of a millimetre).
+    """
+
+    radius_mm: float = 0.1
+    angle_deg: float = 10.0
+    spacing_mm: float = 0.1
+    min_run_mm: float = 1.0
+    end_mm: float = 1.0
+
+    @classmethod
+    def at(cls, distance_mm: float, angle_deg: float) -> ChainLabels:
+        """Labels at an evaluation threshold: its distance and angle, samples as fine as the
+        distance but no finer than 0.25 mm (the beards label at 0.5 mm; their long beard then
+        takes a quarter of the time of 0.1 mm samples). :func:`strandcap.eval.evaluate` labels
+        at its tightest threshold so."""
+        return cls(radius_mm=distance_mm, angle_deg=angle_deg, spacing_mm=min(distance_mm, 0.25))
 
 
 @dataclass
@@ -107,21 +123,11 @@ def _nearest_hair(pts, tan, sa, sb, ssid, sarc, grid_arrays, r, cos_max):
                 q0, q1 = cell_span(keys, start, col_start, dims, a, b, c0, c1)
                 for q in range(q0, q1):
                     e = order[q]
-                    dx, dy, dz = sb[e, 0] - sa[e, 0], sb[e, 1] - sa[e, 1], sb[e, 2] - sa[e, 2]
-                    ln2 = dx * dx + dy * dy + dz * dz
-                    if ln2 <= 0:
-                        continue
-                    ct = (dx * tan[i, 0] + dy * tan[i, 1] + dz * tan[i, 2]) / np.sqrt(ln2)
-                    if abs(ct) < cos_max:
-                        continue
-                    ex, ey, ez = px - sa[e, 0], py - sa[e, 1], pz - sa[e, 2]
-                    t = min(max((ex * dx + ey * dy + ez * dz) / ln2, 0.0), 1.0)
-                    fx, fy, fz = ex - t * dx, ey - t * dy, ez - t * dz
-                    d2 = fx * fx + fy * fy + fz * fz
+                    d2, along = segment_near(i, e, pts, tan, sa, sb, cos_max)
                     if d2 <= best:
                         best = d2
                         hair[i] = ssid[e]
-                        arc[i] = sarc[e] + t * np.sqrt(ln2)
+                        arc[i] = sarc[e] + along
     return hair, arc
 
 
@@ -213,36 +219,28 @@ def _hand_overs_reference(hair, arc, offsets, gt_length, min_run, end_mm):
     return count, np.asarray(cuts, np.int64)
 
 
-def _label(pred, gt, radius_mm, angle_deg, spacing_mm, reference):
-    pts, tan, offsets = _pred_samples(pred, spacing_mm)
-    sa, sb, ssid, sarc, gt_length = _gt_segments(gt, spacing_mm)
-    cos_max = float(np.cos(np.radians(angle_deg)))
+def _label(pred, gt, labels: ChainLabels, reference: bool):
+    radius_mm = float(labels.radius_mm)
+    pts, tan, offsets = _pred_samples(pred, labels.spacing_mm)
+    sa, sb, ssid, sarc, gt_length = _gt_segments(gt, labels.spacing_mm)
+    cos_max = float(np.cos(np.radians(labels.angle_deg)))
     if not len(sa) or not len(pts):
         return pts, offsets, np.full(len(pts), -1, np.int64), np.zeros(len(pts)), gt_length
     if reference:
-        hair, arc = _nearest_hair_reference(pts, tan, sa, sb, ssid, sarc, float(radius_mm), cos_max)
+        hair, arc = _nearest_hair_reference(pts, tan, sa, sb, ssid, sarc, radius_mm, cos_max)
     else:
         half = 0.5 * float(np.linalg.norm(sb - sa, axis=1).max())
         grid = PointGrid(0.5 * (sa + sb), radius_mm + half)  # a segment within r: midpoint within r + half
-        arrays = (
-            grid.order,
-            grid.cell_start,
-            grid.keys,
-            grid.col_start,
-            grid.origin,
-            float(grid.cell),
-            grid.dims,
-        )
-        hair, arc = _nearest_hair(pts, tan, sa, sb, ssid, sarc, arrays, float(radius_mm), cos_max)
+        hair, arc = _nearest_hair(pts, tan, sa, sb, ssid, sarc, grid.arrays(), radius_mm, cos_max)
     return pts, offsets, hair, arc, gt_length
 
 
-def _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, reference):
-    pts, offsets, hair, arc, gt_length = _label(pred, gt, radius_mm, angle_deg, spacing_mm, reference)
+def _run(pred, gt, labels: ChainLabels, reference: bool = False):
+    pts, offsets, hair, arc, gt_length = _label(pred, gt, labels, reference)
     # a run of k samples spans (k - 1) spacings
-    min_run = int(np.ceil(min_run_mm / spacing_mm - 1e-9)) + 1
+    min_run = int(np.ceil(labels.min_run_mm / labels.spacing_mm - 1e-9)) + 1
     fn = _hand_overs_reference if reference else _hand_overs
-    count, cuts = fn(hair, arc, offsets, gt_length, min_run, float(end_mm))
+    count, cuts = fn(hair, arc, offsets, gt_length, min_run, float(labels.end_mm))
     return pts, offsets, count, cuts
 
 
@@ -252,63 +250,29 @@ def _stats(count: np.ndarray) -> ChainStats:
     return ChainStats(n, chained, int(count.sum()), chained / n if n else 0.0)
 
 
-def strand_hand_overs(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = 0.1,
-    angle_deg: float = 10.0,
-    spacing_mm: float = CHAIN_SPACING_MM,
-    min_run_mm: float = CHAIN_MIN_RUN_MM,
-    end_mm: float = CHAIN_END_MM,
-) -> np.ndarray:
+def strand_hand_overs(pred: Strands, gt: Strands, labels: ChainLabels = ChainLabels()) -> np.ndarray:
     """``(S,)`` int64: the number of hand-overs along each strand of ``pred`` (see
     :func:`chaining`); > 0 marks a chained strand, e.g. to draw it."""
-    _, _, count, _ = _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, False)
-    return count
+    return _run(pred, gt, labels)[2]
 
 
-def chaining(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = 0.1,
-    angle_deg: float = 10.0,
-    spacing_mm: float = CHAIN_SPACING_MM,
-    min_run_mm: float = CHAIN_MIN_RUN_MM,
-    end_mm: float = CHAIN_END_MM,
-) -> ChainStats:
+def chaining(pred: Strands, gt: Strands, labels: ChainLabels = ChainLabels()) -> ChainStats:
     """How many strands of ``pred`` join hairs of ``gt`` end to end (see the module's
-    docstring; lengths in mm, angles in degrees). The defaults label at the eyebrow's tightest
-    evaluation threshold (0.1 mm, 10 deg); :func:`strandcap.eval.evaluate` passes the region's."""
-    return _stats(strand_hand_overs(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm))
+    docstring). The default labels are the eyebrow's tightest evaluation threshold (0.1 mm,
+    10 deg); :func:`strandcap.eval.evaluate` takes the region's (:meth:`ChainLabels.at`)."""
+    return _stats(strand_hand_overs(pred, gt, labels))
 
 
-def chaining_reference(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = 0.1,
-    angle_deg: float = 10.0,
-    spacing_mm: float = CHAIN_SPACING_MM,
-    min_run_mm: float = CHAIN_MIN_RUN_MM,
-    end_mm: float = CHAIN_END_MM,
-) -> ChainStats:
+def chaining_reference(pred: Strands, gt: Strands, labels: ChainLabels = ChainLabels()) -> ChainStats:
     """Plain version of :func:`chaining` (KD-tree labels, a Python loop over runs)."""
-    _, _, count, _ = _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, True)
-    return _stats(count)
+    return _stats(_run(pred, gt, labels, reference=True)[2])
 
 
-def cut_at_hand_overs(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = 0.1,
-    angle_deg: float = 10.0,
-    spacing_mm: float = CHAIN_SPACING_MM,
-    min_run_mm: float = CHAIN_MIN_RUN_MM,
-    end_mm: float = CHAIN_END_MM,
-) -> Strands:
-    """``pred`` resampled every ``spacing_mm`` and cut at every hand-over (one sample dropped
+def cut_at_hand_overs(pred: Strands, gt: Strands, labels: ChainLabels = ChainLabels()) -> Strands:
+    """``pred`` resampled every ``labels.spacing_mm`` and cut at every hand-over (one sample dropped
     at each cut): the groom with its chains undone, to measure what they do to the scores.
     Per-strand attributes are not carried (the pieces are ungrounded)."""
-    pts, offsets, _, cuts = _run(pred, gt, radius_mm, angle_deg, spacing_mm, min_run_mm, end_mm, False)
+    pts, offsets, _, cuts = _run(pred, gt, labels)
     if not len(pts):
         return Strands.empty()
     keep = np.ones(len(pts), bool)

@@ -33,7 +33,7 @@ import numpy as np
 from strandcap.core import Strands
 from strandcap.eval._grid import SegmentGrid, match_strands
 from strandcap.eval._kernels import pair_geometry_reference
-from strandcap.eval.chaining import chaining, labelling
+from strandcap.eval.chaining import ChainLabels, chaining
 from strandcap.eval.stacking import stacked_share
 from strandcap.geometry.curves import resample_spacing
 
@@ -248,7 +248,7 @@ def _evaluation(scores, pred, gt, h) -> Evaluation:
     tight = min(scores, key=lambda x: (x.distance_mm, x.angle_deg)) if scores else None
     chains = None
     if tight and gt.n_strands:
-        chains = chaining(pred, gt, **labelling(tight.distance_mm, tight.angle_deg))
+        chains = chaining(pred, gt, ChainLabels.at(tight.distance_mm, tight.angle_deg))
     return Evaluation(
         scores=scores,
         n_pred=pred.n_strands,

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
+from strandcap.eval._kernels import segment_near
 from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
 #: Defaults: a third of the spacing of neighbouring brow hairs (0.1-0.15 mm), twice the scatter
@@ -87,17 +88,7 @@ def _stacked_flags(pts, tan, sid, sa, sb, ssid, grid_arrays, r, cos_max):
                     e = order[q]
                     if ssid[e] == sid[i]:
                         continue
-                    dx, dy, dz = sb[e, 0] - sa[e, 0], sb[e, 1] - sa[e, 1], sb[e, 2] - sa[e, 2]
-                    ln2 = dx * dx + dy * dy + dz * dz
-                    if ln2 <= 0:
-                        continue
-                    ct = (dx * tan[i, 0] + dy * tan[i, 1] + dz * tan[i, 2]) / np.sqrt(ln2)
-                    if abs(ct) < cos_max:
-                        continue
-                    ex, ey, ez = px - sa[e, 0], py - sa[e, 1], pz - sa[e, 2]
-                    t = min(max((ex * dx + ey * dy + ez * dz) / ln2, 0.0), 1.0)
-                    ex, ey, ez = ex - t * dx, ey - t * dy, ez - t * dz
-                    if ex * ex + ey * ey + ez * ez <= r2:
+                    if segment_near(i, e, pts, tan, sa, sb, cos_max)[0] <= r2:
                         hit = True
                         break
         out[i] = hit
@@ -127,7 +118,7 @@ def stacked_share(
         sa,
         sb,
         ssid,
-        (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims),
+        grid.arrays(),
         float(radius_mm),
         float(np.cos(np.radians(angle_deg))),
     )

@@ -59,6 +59,19 @@ class PointGrid:
         self.dims = (np.ceil((hi - lo) / cell) + 1).astype(np.int64)
         self.order, self.keys, self.cell_start, self.col_start = _build_sparse(pts, lo, cell, self.dims)
 
+    def arrays(self) -> tuple:
+        """The grid as the tuple compiled kernels take: ``(order, cell_start, keys, col_start,
+        origin, cell, dims)`` (see :func:`cell_block`, :func:`cell_span`)."""
+        return (
+            self.order,
+            self.cell_start,
+            self.keys,
+            self.col_start,
+            self.origin,
+            float(self.cell),
+            self.dims,
+        )
+
 
 @numba.njit(cache=True)
 def cell_keys(pts, lo, cell, dims):

@@ -394,18 +394,7 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
     alpha = np.ascontiguousarray(op.opacity, np.float64)
     grid = PointGrid(pts, max(cfg.radius_mm, cfg.cylinder_mm))
     seeds = np.argsort(-alpha, kind="stable")  # the opacity priority queue
-    field = (
-        pts,
-        dirs,
-        alpha,
-        grid.order,
-        grid.cell_start,
-        grid.keys,
-        grid.col_start,
-        grid.origin,
-        float(grid.cell),
-        grid.dims,
-    )
+    field = (pts, dirs, alpha, *grid.arrays())
     params = (
         float(cfg.step_mm),
         float(cfg.radius_mm),

@@ -364,7 +364,7 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
         # the nearest few of a crowded point lie within a shell or two of half-reach cells
         grid = PointGrid(pts, 0.5 * reach)
     cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
-    cells = (grid.order, grid.cell_start, grid.keys, grid.col_start, grid.origin, float(grid.cell), grid.dims)
+    cells = grid.arrays()
     args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t)
     args += (int(cfg.overlap_neighbours), cells)
     # the compiled chunks release the GIL: threads share the strands in contiguous ranges
