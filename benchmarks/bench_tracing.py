@@ -205,7 +205,8 @@ def retrace_rows(skin, q):
 def chain_rows(skin, q):
     """Chained strands (``strandcap.eval.chaining``): per groom, the production output, the same
     output cut at every hand-over (``cut_at_hand_overs``: what the chains buy in F1 / SC), and on
-    the eyebrow TipLink's reach (``StitchConfig.link_mm``) against the chaining it causes."""
+    the eyebrow TipLink's reach (``StitchConfig.link_mm``) and its hand-over test
+    (``StitchConfig.handover_lateral_mm``) against the chaining they cause."""
     from strandcap.eval.chaining import ChainLabels, cut_at_hand_overs
 
     rows = []
@@ -219,6 +220,9 @@ def chain_rows(skin, q):
             for link in (2.0, 1.5):
                 shorter = replace(tcfg.stitch_config(), link_mm=link)
                 arms.append((f"link_mm {link:g}", replace(tcfg, stitch=shorter)))
+            for lateral in (0.3, 0.2):
+                handover = replace(tcfg.stitch_config(), handover_lateral_mm=lateral)
+                arms.append((f"hand-over test {lateral:g} mm", replace(tcfg, stitch=handover)))
         for name, cfg in arms:
             s, _ = pipeline(g, skin, q, hair, tracing=cfg)
             tight = THRESHOLDS_TIGHT[hair]

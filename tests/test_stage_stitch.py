@@ -61,6 +61,32 @@ def test_tip_link_prefers_the_collinear_end_over_a_nearer_neighbour_beside_it():
         assert np.abs(joined[:, 1]).max() == pytest.approx(partner_y)  # ... the end the score picks
 
 
+def test_the_hand_over_test_leaves_two_hairs_end_to_end_unjoined_and_still_bridges_gaps():
+    """Hair A ends at x = 0; hair B starts 1 mm on and 0.3 mm aside: nothing runs on along
+    either end's line, so with the hand-over test (0.2 mm) they stay two strands (without it
+    TipLink joins them). A third strand running on along A's line past its end (A's own hair
+    goes on, traced by someone else) makes the same link a change of hairs mid-way, which the
+    test leaves to TipLink; so is a collinear gap (0 mm aside) of one hair."""
+    from strandcap.stages.tracing.stitching import tip_link_round
+
+    a = np.c_[np.linspace(-3, 0, 11), np.zeros(11), np.zeros(11)]
+    b = np.c_[np.linspace(1.0, 4.0, 11), np.full(11, 0.3), np.zeros(11)]
+    on = StitchConfig(link_mm=3.0, handover_lateral_mm=0.2)
+    off = StitchConfig(link_mm=3.0)
+    assert tip_link_round(Strands.from_list([a, b]), off)[1] == 1
+    assert tip_link_round(Strands.from_list([a, b]), on)[1] == 0
+    # A's line goes on past its end: a strand 0.05 mm beside it from x = -1 to 2 mm (its ends
+    # face away from A's and B's, so it links to neither)
+    third = np.c_[np.linspace(-1.0, 2.0, 11), np.full(11, 0.05), np.full(11, 0.05)]
+    out, links = tip_link_round(Strands.from_list([a, b, third]), on)
+    assert links == 1 and out.n_strands == 2
+    joined = out[np.argmax(out.arc_lengths())].strand(0)
+    assert joined[:, 0].min() == pytest.approx(-3.0) and joined[:, 0].max() == pytest.approx(4.0)
+    # a collinear gap is no hand-over, whatever runs beside it
+    gap = np.c_[np.linspace(1.0, 4.0, 11), np.zeros(11), np.zeros(11)]
+    assert tip_link_round(Strands.from_list([a, gap]), on)[1] == 1
+
+
 def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
     from strandcap.stages.tracing.stitching import enclosed_prune
 

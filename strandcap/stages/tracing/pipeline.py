@@ -52,6 +52,8 @@ POSITIVE_FIELDS = frozenset(
         "stitch.overlap_neighbours",
         "stitch.junction_window_mm",
         "stitch.swap_window_mm",
+        "stitch.handover_reach_mm",
+        "stitch.handover_mm",
         "smooth.spacing_mm",
     }
 )

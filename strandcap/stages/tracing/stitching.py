@@ -71,6 +71,24 @@ class StitchConfig:
             0.945 / 0.952; the eyelash unchanged (bench_tracing, seventeenth session). Extending
             each end along its own curvature instead of its tangent scored lower (0.965 on the
             eyebrow: the curvature of a traced end is too noisy). 0: off (the score before).
+        handover_lateral_mm: strandcap's option for one strand per hair (0: off, the default).
+            A link whose ends lie more than this beside each other's tangent lines is not made
+            when no third strand runs on along either end's outward line (see
+            ``handover_reach_mm``): then both ends are where hairs end, and the link would hand
+            one hair over to the next, joining two hairs end to end into one strand. SC does
+            not see such joins (:mod:`strandcap.eval.chaining`) and buys a little of its score
+            with them. 0.3 mm, against off: on the eyebrow demo's stage I output at 1024 px (the
+            paper's pixel size) chained strands 17.9% -> 8.7% (357 -> 403 strands for 524
+            hairs, length W1 4.35 -> 3.01 mm) at F1 / SC 0.876 / 0.779, 0.954 / 0.854, 0.996 /
+            0.960 -> 0.882 / 0.772, 0.959 / 0.852, 0.996 / 0.960; on the stage-I-like eyebrow
+            22.2% -> 14.4% at SC 0.782 / 0.856 / 0.963 -> 0.777 / 0.852 / 0.960. A TipLink reach
+            of 2 mm instead of 3 costs more SC for less (benchmarks/README.md, nineteenth
+            session). At 512 px stage I leaves more gaps: 8.0% -> 5.3%, but 587 strands for 524
+            hairs and SC at 0.5 mm 0.931 -> 0.924, so it stays off by default.
+        handover_reach_mm: how far beyond an end its outward line is looked along (four
+            points, up to this far) for a third strand running on along it.
+        handover_mm: ... within this of each point, within 20 deg of the line; two of the four
+            points make it a strand running on.
         tangent_mm: how far back from an end its outward tangent is measured.
         rounds: repeat until no link is made, at most this often (paper: 30).
         junction_mm: junction clean-up (the paper's "crossing-aware junction cleanup" in
@@ -108,6 +126,9 @@ class StitchConfig:
     link_mm: float = 2.0
     angle_deg: float = 30.0
     link_lateral_mm: float = 0.1
+    handover_lateral_mm: float = 0.0
+    handover_reach_mm: float = 1.2
+    handover_mm: float = 0.1
     tangent_mm: float = 0.6
     rounds: int = 30
     enclosed_mm: float = 0.15
@@ -270,18 +291,57 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     dist = np.linalg.norm(gap, axis=1)
     anti = -np.sum(out[a] * out[b], 1)  # 1 when the strands continue each other
     score = dist / cfg.link_mm + (1.0 - anti)
+    beside = 0.5 * (
+        np.linalg.norm(np.cross(gap, out[a]), axis=1)  # b's end from a's tangent line
+        + np.linalg.norm(np.cross(gap, out[b]), axis=1)
+    )
     if cfg.link_lateral_mm > 0:
-        beside_a = np.linalg.norm(np.cross(gap, out[a]), axis=1)  # b's end from a's tangent line
-        beside_b = np.linalg.norm(np.cross(gap, out[b]), axis=1)
-        score += 0.5 * (beside_a + beside_b) / cfg.link_lateral_mm
+        score += beside / cfg.link_lateral_mm
+    if cfg.handover_lateral_mm > 0:
+        suspect = np.flatnonzero(beside > cfg.handover_lateral_mm)
+        if len(suspect):
+            loose = ~_continued(s, pos, out, a[suspect], b[suspect], cfg)
+            score[suspect[loose]] = np.inf  # both ends are hair ends: not one hair's gap
     order = np.argsort(score, kind="stable")
     partner = np.full(2 * n, -1)
     for k in order.tolist():  # greedy one-to-one matching over candidate pairs
         ea, eb = a[k], b[k]
+        if not np.isfinite(score[k]):
+            break  # the rest are forbidden too (sorted last)
         if partner[ea] < 0 and partner[eb] < 0:
             partner[ea], partner[eb] = eb, ea
     links = int((partner >= 0).sum() // 2)
     return _assemble(s, partner), links
+
+
+def _continued(s: Strands, pos, out, a, b, cfg: StitchConfig) -> np.ndarray:
+    """``(K,)`` bool per end pair ``(a[k], b[k])``: whether a third strand (neither end's own)
+    runs on along either end's outward line, within ``handover_mm`` of it and within 20 deg of
+    it, at two or more of four points up to ``handover_reach_mm`` beyond the end. Where neither
+    line goes on, both ends are where hairs end: a link would hand one hair over to another."""
+    # strands resampled as finely as the probe radius, so a probe between two vertices of a
+    # strand still finds it (traced strands step 0.1-0.3 mm)
+    r = s.resample(spacing=cfg.handover_mm)
+    pts = np.asarray(r.points, np.float64)
+    tan = r.tangents()
+    sid = np.repeat(np.arange(r.n_strands), r.counts)
+    tree = cKDTree(pts)
+    steps = np.linspace(0.25, 1.0, 4) * cfg.handover_reach_mm
+    cos_max = np.cos(np.radians(20.0))
+    found = np.zeros(len(a), bool)
+    k_near = 16
+    for end, other in ((a, b), (b, a)):
+        probe = pos[end][:, None, :] + steps[None, :, None] * out[end][:, None, :]  # [K, 4, 3]
+        dist, idx = tree.query(probe.reshape(-1, 3), k=k_near, distance_upper_bound=cfg.handover_mm)
+        ok = np.isfinite(dist)
+        idx = np.where(ok, idx, 0)
+        own = np.repeat(end // 2, len(steps))[:, None]
+        partner = np.repeat(other // 2, len(steps))[:, None]
+        along = np.abs(np.einsum("pkd,pd->pk", tan[idx], np.repeat(out[end], len(steps), axis=0)))
+        ok &= (sid[idx] != own) & (sid[idx] != partner) & (along >= cos_max)
+        hits = ok.any(1).reshape(len(end), len(steps)).sum(1)
+        found |= hits >= 2
+    return found
 
 
 def _assemble(s: Strands, partner: np.ndarray) -> Strands:
