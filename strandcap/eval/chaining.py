@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 
 from strandcap.core import Strands, polyline
 from strandcap.eval._kernels import segment_near
+from strandcap.eval.stacking import _samples, _segments
 from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
 
 
@@ -86,23 +87,21 @@ class ChainStats:
 
 
 def _gt_segments(gt: Strands, spacing: float):
-    """Segments of ``gt`` resampled every ``spacing``: starts, ends ``(E, 3)``, strand ids
-    ``(E,)``, arc length at each start ``(E,)`` and each GT strand's length ``(G,)``, mm."""
+    """Segments of ``gt`` resampled every ``spacing`` (:func:`strandcap.eval.stacking._segments`):
+    starts, ends ``(E, 3)``, strand ids ``(E,)``, the arc length at each start ``(E,)`` and each
+    GT strand's length ``(G,)``, mm."""
     r = gt.resample(spacing=spacing)
-    p = np.asarray(r.points, np.float64)
-    a = polyline.segment_starts(r.offsets)
-    sid = np.repeat(np.arange(r.n_strands), r.counts)[a].astype(np.int64)
+    sa, sb, sid = _segments(r)
     arc = polyline.cumulative_arc_length(r.points, r.offsets).astype(np.float64)
-    return p[a], p[a + 1], sid, arc[a], r.arc_lengths().astype(np.float64)
+    return sa, sb, sid, arc[polyline.segment_starts(r.offsets)], r.arc_lengths().astype(np.float64)
 
 
 def _pred_samples(pred: Strands, spacing: float):
+    """Points ``(P, 3)`` and unit tangents ``(P, 3)`` of ``pred`` resampled every ``spacing``
+    (:func:`strandcap.eval.stacking._samples`), and its offsets."""
     r = pred.resample(spacing=spacing)
-    return (
-        np.ascontiguousarray(r.points, np.float64),
-        np.ascontiguousarray(r.tangents(), np.float64),
-        r.offsets,
-    )
+    pts, tan, _ = _samples(r)
+    return pts, tan, r.offsets
 
 
 @numba.njit(parallel=True, cache=True)
