@@ -17,6 +17,7 @@ import numpy as np
 from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
+from strandcap.synth.collide import LaidSegments, settle_step
 from strandcap.synth.head import area_faces
 
 
@@ -32,12 +33,23 @@ class GroomStyle:
         step_mm: spacing of the strand points.
         elevation_deg: (min, max) angle between the root direction and the skin.
         gravity_blend: how much the growth direction bends toward gravity per mm (0 = none).
-        curl_per_mm: bending toward (+) or away from (-) the skin per mm, radians.
+        curl_per_mm: bending toward (+) or away from (-) the skin per mm, radians (eyelashes:
+            away from the eye).
         wave_amplitude_mm, wave_period_mm: sinusoidal waviness.
         noise: random direction change per step (radians, std).
         clumps: number of clumps (0 = none); clump_strength pulls tips toward clump centres.
         width_mm: root diameter; tips taper to 30%.
         color: base linear RGB of the hair; per-strand variation is added.
+        contact: hairs keep this multiple of their two radii apart: a hair grown onto others
+            lies on top of them (``strandcap.synth.collide``). Default 0: hairs pass through
+            each other, so those lying on the skin share one sheet 0.15 mm above it (the long
+            beard's GT is 2.4% stacked within 0.03 mm). 1 removes that, but its lifts, one
+            segment end at a time, bend hairs up to 20-45 deg a step where they cross
+            (benchmarks/README.md, twentieth session), which no real hair does.
+        slide: a hair the skin or another hair pushes aside goes on in the direction it was
+            moved, and curls toward the skin nearest it rather than the root's. False is the
+            generator before the twentieth session: a hair curling onto the skin kept pointing
+            into it and zigzagged along it, 10-30 deg a step (p90-p99).
     """
 
     hair_type: str
@@ -55,6 +67,8 @@ class GroomStyle:
     clump_strength: float = 0.0
     width_mm: float = 0.07
     color: tuple[float, float, float] = (0.06, 0.035, 0.02)
+    contact: float = 0.0
+    slide: bool = True
     extra: dict = field(default_factory=dict)
 
 
@@ -237,12 +251,23 @@ def grow(
     phase = rng.uniform(0, 2 * np.pi, n)
     wave_axis = _normalize(np.cross(d, normals))
     step = style.step_mm * length / (steps * style.step_mm)  # exact length per strand
+    skin_normals = normals
+    # a push-out longer than this is a fold's or the open neck's artefact (see _push_out)
+    max_move = np.maximum(2.0 * step, 1.0)
+    laid = None
+    if style.contact > 0:
+        r_max = 0.5 * style.width_mm * style.contact
+        laid = LaidSegments(int(steps.sum()), cell=2.0 * style.step_mm + 4.0 * r_max)
     for k in range(1, n_max):
         arc = k * step
         if style.gravity_blend:
             d = _rotate_toward(d, np.tile(g, (n, 1)), np.full(n, style.gravity_blend * step[0]))
         if curl:
-            target = curl_target if style.hair_type == "eyelash" else -normals
+            # toward the skin nearest the hair (the root's skin while it is short): toward the
+            # root's skin instead would turn a hair sliding along the neck round in a U
+            target = (
+                curl_target if style.hair_type == "eyelash" else -(skin_normals if style.slide else normals)
+            )
             d = _rotate_toward(d, target, np.full(n, abs(curl)))
         if clump_dir is not None and style.clump_strength:
             d = _rotate_toward(d, clump_dir, np.full(n, style.clump_strength * 0.02))
@@ -251,8 +276,21 @@ def grow(
         if style.wave_amplitude_mm:
             w = 2 * np.pi / style.wave_period_mm
             wave = (style.wave_amplitude_mm * w * np.cos(w * arc + phase) * step)[:, None] * wave_axis
-        pts[:, k] = pts[:, k - 1] + d * step[:, None] + wave
-        _push_out(pts[:, k], q, min_clearance=0.15)
+        free = pts[:, k - 1] + d * step[:, None] + wave
+        pts[:, k] = free
+        skin_normals = _push_out(pts[:, k], q, 0.15, pts[:, k - 1], skin_normals, max_move)
+        if laid is not None:
+            # the segment's radius where it ends, as the widths taper below
+            radius = 0.5 * style.width_mm * style.contact * (1.0 - 0.7 * k / steps)
+            settle_step(laid, pts[:, k - 1], pts[:, k], skin_normals, radius, k <= steps)
+        if style.slide:
+            # a hair pushed off the skin (or off another hair) goes on the way it was moved: it
+            # slides along what it lies on instead of pressing into it step after step
+            moved = np.any(pts[:, k] != free, axis=1)
+            if np.any(moved):
+                d[moved] = _normalize(
+                    pts[moved, k] - pts[moved, k - 1] - (wave[moved] if np.ndim(wave) else 0.0)
+                )
     counts = steps + 1
     keep = np.arange(n_max)[None, :] < counts[:, None]
     points = pts[keep]
@@ -274,12 +312,37 @@ def grow(
     )
 
 
-def _push_out(p, q: MeshQuery, min_clearance: float) -> None:
-    """Move points closer than ``min_clearance`` mm to the skin (or inside it) back out."""
+def _push_out(p, q: MeshQuery, min_clearance: float, prev, prev_normals, max_move) -> np.ndarray:
+    """Move points ``p (N, 3)`` closer than ``min_clearance`` mm to the skin (or inside it) back
+    out, in place; returns the skin normal at each point's closest skin point ``(N, 3)``.
+
+    A point that went deep into the skin at a fold (under the chin, at the lips) can have its
+    closest skin point far away: pushing it there would add a straight jump of tens of mm to
+    the hair. Where the push would put the point more than ``max_move (N,)`` mm from the
+    hair's previous point ``prev (N, 3)``, the step slides along the skin's tangent plane at
+    ``prev`` (normal ``prev_normals (N, 3)``) instead, and is then pushed out from there.
+    A point more than ``max_move`` inside is left where it is.
+    """
     r = q.closest(p)
-    bad = r.signed_distance < min_clearance
+    normals = r.normals.copy()
+    # one step cannot go deeper than a step into the skin: a deeper "inside" is the sign of the
+    # head's open neck cut seen from below, where a long beard hangs
+    bad = (r.signed_distance < min_clearance) & (r.signed_distance > -max_move)
     if np.any(bad):
-        p[bad] = r.points[bad] + r.normals[bad] * min_clearance
+        out = r.points[bad] + r.normals[bad] * min_clearance
+        jump = np.linalg.norm(out - prev[bad], axis=1) > max_move[bad]
+        if np.any(jump):
+            idx = np.flatnonzero(bad)[jump]
+            step = p[idx] - prev[idx]
+            nrm = prev_normals[idx]
+            slid = prev[idx] + step - np.sum(step * nrm, 1, keepdims=True) * nrm
+            r2 = q.closest(slid)
+            under = r2.signed_distance < min_clearance
+            slid[under] = r2.points[under] + r2.normals[under] * min_clearance
+            out[jump] = slid
+            normals[idx] = r2.normals
+        p[bad] = out
+    return normals
 
 
 def _lid_margin_roots(mesh: HeadMesh, style: GroomStyle, rng):

@@ -1,0 +1,149 @@
+"""The groom generator's physics (twentieth session): hair-hair contact, sliding along the skin,
+and push-outs that cannot teleport a hair."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from strandcap.core import HeadMesh
+from strandcap.geometry import MeshQuery
+from strandcap.synth.collide import LaidSegments, _closest_params, settle_step, settle_step_reference
+from strandcap.synth.grooms import _push_out, make_groom
+from strandcap.synth.head import load_head
+
+
+@pytest.fixture(scope="module")
+def skin():
+    return load_head()
+
+
+@pytest.fixture(scope="module")
+def query(skin):
+    return MeshQuery(skin)
+
+
+def _segment_distance(p0, p1, q0, q1) -> float:
+    s, t = _closest_params(p0, p1, q0, q1)
+    return float(np.linalg.norm(p0 + s * (p1 - p0) - q0 - t * (q1 - q0)))
+
+
+def _grow_flat(n, steps, settle, seed=0, step=0.3, radius=0.05):
+    """``n`` straight hairs in random directions, growing over a flat skin (z = 0, normal +z)
+    and pressed onto it at z = 0.15 each step (as the skin push-out does), settled by
+    ``settle(prev, new, normals, radius, active)``; returns their points ``(n, steps + 1, 3)``."""
+    rng = np.random.default_rng(seed)
+    pts = np.zeros((n, steps + 1, 3))
+    pts[:, 0, :2] = rng.uniform(0, 2.5, (n, 2))
+    pts[:, 0, 2] = 0.15
+    ang = rng.uniform(0, 2 * np.pi, n)
+    d = np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], 1)
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    for k in range(1, steps + 1):
+        new = pts[:, k - 1] + step * d
+        new[:, 2] = np.maximum(new[:, 2] - 0.05, 0.15)  # curl onto the skin, pushed out
+        settle(pts[:, k - 1].copy(), new, normals, np.full(n, radius), np.ones(n, bool))
+        pts[:, k] = new
+    return pts
+
+
+def test_settling_kernel_matches_the_plain_loop():
+    laid = LaidSegments(40 * 10, cell=2 * 0.3 + 4 * 0.05)
+    lists = ([], [], [], [])
+    fast = _grow_flat(40, 10, lambda *a: settle_step(laid, *a))
+    plain = _grow_flat(40, 10, lambda *a: settle_step_reference(*lists, *a))
+    assert np.abs(fast - plain).max() < 1e-9
+    assert (fast[:, :, 2] > 0.16).any()  # some hairs were lifted onto others
+
+
+def test_settled_hairs_keep_their_radii_apart_and_the_later_one_lies_on_top():
+    # two straight hairs crossing at 90 deg on the same sheet, the first past the crossing
+    # before the second gets there: without contact they meet at zero distance; with it, the
+    # second passes over the first by the radius sum
+    def grow(settle):
+        prev = np.array([[0.0, -1.5, 0.15], [-2.6, 0.05, 0.15]])
+        d = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+        out = [prev.copy()]
+        for _ in range(10):
+            new = prev + 0.3 * d
+            new[:, 2] = np.maximum(new[:, 2] - 0.05, 0.15)
+            settle(prev.copy(), new, np.tile([0.0, 0.0, 1.0], (2, 1)), np.full(2, 0.05), np.ones(2, bool))
+            out.append(new.copy())
+            prev = new
+        return np.stack(out, 1)
+
+    free = grow(lambda *a: None)
+    laid = LaidSegments(20, cell=1.0)
+    settled = grow(lambda *a: settle_step(laid, *a))
+
+    def gap(p):
+        return min(
+            _segment_distance(p[0, i], p[0, i + 1], p[1, j], p[1, j + 1])
+            for i in range(10)
+            for j in range(10)
+        )
+
+    assert gap(free) < 1e-9
+    assert gap(settled) >= 0.1 - 1e-6
+    assert np.allclose(settled[0], free[0])  # the first hair laid is never moved
+    assert settled[1, :, 2].max() >= 0.15 + 0.1 - 1e-6  # the second rose over it
+
+
+def test_flat_sheet_contact_removes_interpenetration():
+    n, steps = 60, 12
+    free = _grow_flat(n, steps, lambda *a: None, seed=3)
+    laid = LaidSegments(n * steps, cell=2 * 0.3 + 4 * 0.05)
+    settled = _grow_flat(n, steps, lambda *a: settle_step(laid, *a), seed=3)
+
+    def touching(p, limit):
+        a, b = p[:, :-1].reshape(-1, 3), p[:, 1:].reshape(-1, 3)
+        sid = np.repeat(np.arange(n), steps)
+        count = 0
+        for i in range(len(a)):
+            for j in range(i):
+                if sid[i] != sid[j] and _segment_distance(a[i], b[i], a[j], b[j]) < limit:
+                    count += 1
+        return count
+
+    assert touching(free, 0.05) > 20
+    # the lift moves one segment end, so a contact near the laid end can stay partly unresolved
+    assert touching(settled, 0.05) <= touching(free, 0.05) // 4
+
+
+def test_push_out_leaves_deep_points_and_slides_instead_of_jumping():
+    # a flat open patch (z = 0, normal +z): below its open edge a point reads as "inside"
+    skin = HeadMesh([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], [[0, 1, 2], [0, 2, 3]])
+    q = MeshQuery(skin)
+    prev = np.array([[5.0, 5.0, 0.2], [5.0, 5.0, 40.0], [9.9, 5.0, 0.2]])
+    p = np.array([[5.3, 5.0, -0.1], [5.0, 5.0, -30.0], [10.4, 5.0, -0.5]])
+    up = np.tile([0.0, 0.0, 1.0], (3, 1))
+    _push_out(p, q, 0.15, prev, up, max_move=np.full(3, 1.0))
+    assert np.allclose(p[0], [5.3, 5.0, 0.15], atol=1e-5)  # pushed out along the normal
+    assert np.allclose(p[1], [5.0, 5.0, -30.0])  # 30 mm deep: an artefact, left alone
+    # past the edge, the closest skin point is the edge: within max_move, it is pushed there
+    assert np.linalg.norm(p[2] - prev[2]) <= 1.0
+
+
+def test_sliding_hairs_lie_smoothly_on_the_skin(skin, query):
+    def turns(g):
+        pts = g.points.astype(np.float64)
+        t = np.diff(pts, axis=0)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        ang = np.degrees(np.arccos(np.clip(np.sum(t[1:] * t[:-1], 1), -1, 1)))
+        ok = np.ones(len(ang), bool)
+        for o in g.offsets[1:-1]:
+            ok[o - 2 : o] = False  # pairs spanning two strands
+        on_skin = query.closest(pts[1:-1]).signed_distance < 0.2
+        return ang[ok & on_skin]
+
+    old = turns(make_groom("eyebrow", skin, seed=0, count=400, slide=False))
+    new = turns(make_groom("eyebrow", skin, seed=0, count=400))
+    assert np.quantile(old, 0.9) > 10.0  # the old generator zigzagged along the skin
+    assert np.quantile(new, 0.9) < 6.0
+
+
+def test_long_beard_hairs_have_no_straight_jumps(skin):
+    g = make_groom("long_beard", skin, seed=0, count=300)
+    seg = np.linalg.norm(np.diff(g.points.astype(np.float64), axis=0), axis=1)
+    seg[g.offsets[1:-1] - 1] = 0.0
+    assert seg.max() < 1.0  # 0.5 mm steps; the old push-out made jumps of up to 46 mm
