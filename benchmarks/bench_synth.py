@@ -2,6 +2,15 @@
 (goal < 10 min on 2 cores), plus groom growth and stage-I-like Gaussians at full scale.
 
     .venv/bin/python benchmarks/bench_synth.py [--views 20] [--res 512] [--spp 16]
+    .venv/bin/python benchmarks/bench_synth.py --physics   # the grooms' geometry, per generator
+
+``--physics`` grows each groom three ways, side by side: the generator before the twentieth
+session (``slide=False``; its push-out fix cannot be turned off), today's default (hairs slide
+along the skin), and with hair-hair contact (``contact=1``). Per groom it prints the bend per
+growth step (median / p90 / p99, deg) where the hair lies on the skin (within 0.2 mm) and
+elsewhere, straight jumps longer than 1 mm, the share of the length stacked on another hair
+(``strandcap.eval.stacking``: within 0.03 mm, tangents within 20 deg, which touching hairs
+0.03-0.1 mm wide cannot be) and the growth time.
 """
 
 from __future__ import annotations
@@ -12,9 +21,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
+from strandcap.eval.stacking import stacked_share  # noqa: E402
+from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import load_capture  # noqa: E402
 from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture  # noqa: E402
 from strandcap.synth.gaussians import gaussians_from_strands  # noqa: E402
@@ -22,15 +35,72 @@ from strandcap.synth.grooms import make_groom  # noqa: E402
 from strandcap.synth.head import load_head  # noqa: E402
 from strandcap.synth.render import RenderConfig  # noqa: E402
 
+PHYSICS_GROOMS = (
+    ("eyebrow", None),
+    ("eyelash", None),
+    ("mustache", None),
+    ("beard", None),
+    ("long_beard", 5000),
+)
+PHYSICS_VARIANTS = (
+    ("before (zigzag on the skin)", {"slide": False}),
+    ("sliding (default)", {}),
+    ("sliding + contact", {"contact": 1.0}),
+)
+
+
+def bends(strands, query) -> tuple[np.ndarray, np.ndarray]:
+    """Bend between consecutive segments (deg) and whether its point lies within 0.2 mm of the skin."""
+    pts = strands.points.astype(np.float64)
+    t = np.diff(pts, axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    ang = np.degrees(np.arccos(np.clip(np.sum(t[1:] * t[:-1], 1), -1.0, 1.0)))
+    inside = np.ones(len(ang), bool)
+    for o in strands.offsets[1:-1]:
+        inside[o - 2 : o] = False  # pairs that span two strands
+    on_skin = query.closest(pts[1:-1]).signed_distance < 0.2
+    return ang[inside], on_skin[inside]
+
+
+def physics_rows(skin) -> list[dict]:
+    query = MeshQuery(skin)
+    rows = []
+    for name, count in PHYSICS_GROOMS:
+        for label, kw in PHYSICS_VARIANTS:
+            t = time.perf_counter()
+            s = make_groom(name, skin, seed=0, count=count, **kw)
+            sec = time.perf_counter() - t
+            ang, on_skin = bends(s, query)
+            seg = np.linalg.norm(np.diff(s.points.astype(np.float64), axis=0), axis=1)
+            seg[s.offsets[1:-1] - 1] = 0.0
+
+            def q3(a):
+                return " / ".join(f"{x:.1f}" for x in np.quantile(a, [0.5, 0.9, 0.99])) if len(a) else "-"
+
+            rows.append(
+                {
+                    "benchmark": f"{name} ({s.n_strands} hairs), {label}",
+                    "value": f"bend on the skin {q3(ang[on_skin])} deg ({100 * on_skin.mean():.0f}% of the "
+                    f"points), elsewhere {q3(ang[~on_skin])}; jumps > 1 mm {int((seg > 1.0).sum())}; "
+                    f"stacked {100 * stacked_share(s):.1f}%; {s.arc_lengths().sum() / 1e3:.1f} m; "
+                    f"{sec:.1f} s",
+                }
+            )
+    return rows
+
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--res", type=int, default=512)
     ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--physics", action="store_true", help="only the grooms' geometry, per generator")
     args = ap.parse_args()
-    rows = []
     skin = load_head()
+    if args.physics:
+        report("bench_synth_physics", physics_rows(skin))
+        return
+    rows = []
     for name in ("eyebrow", "eyelash", "stubble", "beard", "long_beard"):
         t = time.perf_counter()
         s = make_groom(name, skin, seed=0)

@@ -7,6 +7,7 @@
     .venv/bin/python benchmarks/bench_tracing.py calibrated # ... with defects as strandcap's stage I's
     .venv/bin/python benchmarks/bench_tracing.py retrace    # the tracer's retrace test on and off
     .venv/bin/python benchmarks/bench_tracing.py chains     # strands joining hairs end to end
+    .venv/bin/python benchmarks/bench_tracing.py generators # the quality rows per groom generator
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
@@ -25,7 +26,9 @@ standard error), on the default generator and on one whose fainter needles err m
 retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``). The
 chains rows give each groom's chained share (strands that run from one hair's end on along
 another's, ``strandcap.eval.chaining``), the scores of the same strands cut at those hand-overs,
-and on the eyebrow shorter TipLink reaches.
+and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the groom
+generator before the twentieth session (hairs zigzagging into the skin), today's (sliding
+along it) and today's with hair-hair contact (``strandcap.synth.collide``).
 """
 
 from __future__ import annotations
@@ -138,10 +141,13 @@ def pipeline(g, skin, q, hair, tracing=None, grounding=None):
     return s, steps
 
 
-def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: int | None = None):
-    """Stages II+III on ``groom``'s Gaussians (stage-I-like, or ``noise``) against its strands."""
+def quality_row(
+    groom, skin, q, noise: StageILikeConfig | None = None, count: int | None = None, label="", **style
+):
+    """Stages II+III on ``groom``'s Gaussians (stage-I-like, or ``noise``) against its strands
+    (``style``: GroomStyle fields to override, named by ``label`` in the row)."""
     hair = STYLES[groom].hair_type
-    gt = make_groom(groom, skin, seed=0, count=count)
+    gt = make_groom(groom, skin, seed=0, count=count, **style)
     g = gaussians_from_strands(gt, skin, noise, seed=0)
     s, steps = pipeline(g, skin, q, hair)
     ev = evaluate(s, gt, region=hair)
@@ -151,7 +157,7 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
     losses, breakdown = sc_losses(s, gt, hair)
     support, support_record = support_text(g, gt, hair, q)
     return {
-        "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}: {len(g)} Gaussians -> "
+        "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}{label}: {len(g)} Gaussians -> "
         f"{s.n_strands} strands (GT {gt.n_strands}), {s.arc_lengths().sum() / 1e3:.2f} m of hair (GT "
         f"{gt.arc_lengths().sum() / 1e3:.2f} m), {stacked_text(ev)}, {100 * s.grounded.mean():.0f}% rooted; "
         + ", ".join(f"{k} {v:.1f} s" for k, v in steps.items()),
@@ -165,6 +171,24 @@ def quality_row(groom, skin, q, noise: StageILikeConfig | None = None, count: in
         "support": support_record,
         "seconds": steps,
     }
+
+
+#: the groom generator before the twentieth session, today's, and today's with hair-hair contact
+GENERATORS = (
+    (" [generator before: zigzag on the skin]", {"slide": False}),
+    (" [generator now: sliding]", {}),
+    (" [sliding + contact]", {"contact": 1.0}),
+)
+
+
+def generator_rows(skin, q):
+    """The quality rows (and a 5,000-hair long beard) on each of ``GENERATORS``, side by side:
+    what the grooms' geometry, rather than stages II+III, does to the scores."""
+    rows = []
+    for groom, count in (("eyebrow", None), ("eyelash", None), ("beard", None), ("long_beard", 5000)):
+        for label, style in GENERATORS:
+            rows.append(quality_row(groom, skin, q, count=count, label=label, **style))
+    return rows
 
 
 def stacked_text(ev) -> str:
@@ -553,7 +577,7 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace", "chains")
+    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace", "chains", "generators")
     unknown = [w for w in what if w not in parts]
     if unknown:
         raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
@@ -576,6 +600,8 @@ def main():
         rows += retrace_rows(skin, q)
     if "chains" in what:
         rows += chain_rows(skin, q)
+    if "generators" in what:
+        rows += generator_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 
