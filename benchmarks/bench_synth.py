@@ -4,13 +4,12 @@
     .venv/bin/python benchmarks/bench_synth.py [--views 20] [--res 512] [--spp 16]
     .venv/bin/python benchmarks/bench_synth.py --physics   # the grooms' geometry, per generator
 
-``--physics`` grows each groom three ways, side by side: the generator before the twentieth
-session (``slide=False``; its push-out fix cannot be turned off), today's default (hairs slide
-along the skin), and with hair-hair contact (``contact=1``). Per groom it prints the bend per
-growth step (median / p90 / p99, deg) where the hair lies on the skin (within 0.2 mm) and
-elsewhere, straight jumps longer than 1 mm, the share of the length stacked on another hair
-(``strandcap.eval.stacking``: within 0.03 mm, tangents within 20 deg, which touching hairs
-0.03-0.1 mm wide cannot be) and the growth time.
+``--physics`` grows each groom three ways, side by side: the default generator, with hairs that
+slide along the skin (``slide=True``), and with hair-hair contact too (``contact=1``). Per groom
+it prints the bend per growth step (median / p90 / p99, deg) where the hair lies on the skin
+(within 0.2 mm) and elsewhere, straight jumps longer than 1 mm, the share of the length stacked
+on another hair (``strandcap.eval.stacking``: within 0.03 mm, tangents within 20 deg, which
+touching hairs 0.03-0.1 mm wide cannot be) and the growth time.
 """
 
 from __future__ import annotations
@@ -43,9 +42,9 @@ PHYSICS_GROOMS = (
     ("long_beard", 5000),
 )
 PHYSICS_VARIANTS = (
-    ("before (zigzag on the skin)", {"slide": False}),
-    ("sliding (default)", {}),
-    ("sliding + contact", {"contact": 1.0}),
+    ("default", {}),
+    ("slide=True", {"slide": True}),
+    ("slide=True, contact=1", {"slide": True, "contact": 1.0}),
 )
 
 

@@ -26,9 +26,9 @@ standard error), on the default generator and on one whose fainter needles err m
 retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``). The
 chains rows give each groom's chained share (strands that run from one hair's end on along
 another's, ``strandcap.eval.chaining``), the scores of the same strands cut at those hand-overs,
-and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the groom
-generator before the twentieth session (hairs zigzagging into the skin), today's (sliding
-along it) and today's with hair-hair contact (``strandcap.synth.collide``).
+and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the default groom
+generator, with hairs that slide along the skin (``slide=True``) and with hair-hair contact
+too (``contact=1``, ``strandcap.synth.collide``).
 """
 
 from __future__ import annotations
@@ -173,11 +173,11 @@ def quality_row(
     }
 
 
-#: the groom generator before the twentieth session, today's, and today's with hair-hair contact
+#: the default groom generator, hairs that slide along the skin, and sliding with hair-hair contact
 GENERATORS = (
-    (" [generator before: zigzag on the skin]", {"slide": False}),
-    (" [generator now: sliding]", {}),
-    (" [sliding + contact]", {"contact": 1.0}),
+    (" [default generator]", {}),
+    (" [slide=True]", {"slide": True}),
+    (" [slide=True, contact=1]", {"slide": True, "contact": 1.0}),
 )
 
 

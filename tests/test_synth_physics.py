@@ -124,11 +124,11 @@ def test_push_out_leaves_deep_points_and_slides_instead_of_jumping():
     assert np.linalg.norm(p[2] - prev[2]) <= 1.0
 
 
-def test_sliding_hairs_lie_smoothly_on_the_skin(skin, query):
-    def turns(g):
+def test_sliding_hairs_do_not_fold_back_on_the_skin(skin, query):
+    def bends_on_skin(g):
         pts = g.points.astype(np.float64)
         t = np.diff(pts, axis=0)
-        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
         ang = np.degrees(np.arccos(np.clip(np.sum(t[1:] * t[:-1], 1), -1, 1)))
         ok = np.ones(len(ang), bool)
         for o in g.offsets[1:-1]:
@@ -136,10 +136,11 @@ def test_sliding_hairs_lie_smoothly_on_the_skin(skin, query):
         on_skin = query.closest(pts[1:-1]).signed_distance < 0.2
         return ang[ok & on_skin]
 
-    old = turns(make_groom("eyebrow", skin, seed=0, count=400, slide=False))
-    new = turns(make_groom("eyebrow", skin, seed=0, count=400))
-    assert np.quantile(old, 0.9) > 10.0  # the old generator zigzagged along the skin
-    assert np.quantile(new, 0.9) < 6.0
+    old = bends_on_skin(make_groom("long_beard", skin, seed=0, count=300))
+    new = bends_on_skin(make_groom("long_beard", skin, seed=0, count=300, slide=True))
+    # pressed into the skin step after step, the old hairs fold back on it (bends near 180 deg)
+    assert np.quantile(old, 0.99) > 90.0
+    assert np.quantile(new, 0.99) < 45.0 and np.quantile(new, 0.9) < 10.0
 
 
 def test_long_beard_hairs_have_no_straight_jumps(skin):

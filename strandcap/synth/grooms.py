@@ -42,14 +42,15 @@ class GroomStyle:
         color: base linear RGB of the hair; per-strand variation is added.
         contact: hairs keep this multiple of their two radii apart: a hair grown onto others
             lies on top of them (``strandcap.synth.collide``). Default 0: hairs pass through
-            each other, so those lying on the skin share one sheet 0.15 mm above it (the long
-            beard's GT is 2.4% stacked within 0.03 mm). 1 removes that, but its lifts, one
-            segment end at a time, bend hairs up to 20-45 deg a step where they cross
-            (benchmarks/README.md, twentieth session), which no real hair does.
-        slide: a hair the skin or another hair pushes aside goes on in the direction it was
-            moved, and curls toward the skin nearest it rather than the root's. False is the
-            generator before the twentieth session: a hair curling onto the skin kept pointing
-            into it and zigzagged along it, 10-30 deg a step (p90-p99).
+            each other, so those lying on the skin share one sheet 0.15 mm above it (0.3-8.5% of a
+            groom's length lies within 0.03 mm of another hair, parallel). 1 removes that, but
+            its lifts move one segment end at a time and bend hairs sharply where they cross
+            (benchmarks/README.md, twentieth session).
+        slide: a hair the skin or another hair pushes back loses the part of its direction that
+            points into the skin, so it slides along it, and hairs curl toward the skin nearest
+            them rather than toward their root's. Default False, the generator the benchmarks
+            were measured on: a long hair that curls onto the skin keeps pointing into it and
+            folds back and forth along it (bends up to 180 deg a step on the long beard).
     """
 
     hair_type: str
@@ -68,7 +69,7 @@ class GroomStyle:
     width_mm: float = 0.07
     color: tuple[float, float, float] = (0.06, 0.035, 0.02)
     contact: float = 0.0
-    slide: bool = True
+    slide: bool = False
     extra: dict = field(default_factory=dict)
 
 
@@ -284,13 +285,15 @@ def grow(
             radius = 0.5 * style.width_mm * style.contact * (1.0 - 0.7 * k / steps)
             settle_step(laid, pts[:, k - 1], pts[:, k], skin_normals, radius, k <= steps)
         if style.slide:
-            # a hair pushed off the skin (or off another hair) goes on the way it was moved: it
-            # slides along what it lies on instead of pressing into it step after step
+            # a hair the skin (or another hair) pushed back loses the part of its direction
+            # into the skin: it slides along what it lies on instead of pressing into it step
+            # after step. Only that part: taking the push's own direction would tilt hairs
+            # away from the skin wherever a step near the root is pushed out
             moved = np.any(pts[:, k] != free, axis=1)
             if np.any(moved):
-                d[moved] = _normalize(
-                    pts[moved, k] - pts[moved, k - 1] - (wave[moved] if np.ndim(wave) else 0.0)
-                )
+                n_k = skin_normals[moved]
+                into = np.minimum(np.sum(d[moved] * n_k, 1, keepdims=True), 0.0)
+                d[moved] = _normalize(d[moved] - into * n_k)
     counts = steps + 1
     keep = np.arange(n_max)[None, :] < counts[:, None]
     points = pts[keep]
