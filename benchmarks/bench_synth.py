@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
+from strandcap.core.polyline import bend_angles  # noqa: E402
 from strandcap.eval.stacking import stacked_share  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import load_capture  # noqa: E402
@@ -49,16 +50,11 @@ PHYSICS_VARIANTS = (
 
 
 def bends(strands, query) -> tuple[np.ndarray, np.ndarray]:
-    """Bend between consecutive segments (deg) and whether its point lies within 0.2 mm of the skin."""
-    pts = strands.points.astype(np.float64)
-    t = np.diff(pts, axis=0)
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-    ang = np.degrees(np.arccos(np.clip(np.sum(t[1:] * t[:-1], 1), -1.0, 1.0)))
-    inside = np.ones(len(ang), bool)
-    for o in strands.offsets[1:-1]:
-        inside[o - 2 : o] = False  # pairs that span two strands
-    on_skin = query.closest(pts[1:-1]).signed_distance < 0.2
-    return ang[inside], on_skin[inside]
+    """Bend at each interior point (deg) and whether the point lies within 0.2 mm of the skin."""
+    ang = bend_angles(strands.points, strands.offsets)
+    ok = np.isfinite(ang)
+    on_skin = query.closest(strands.points[ok]).signed_distance < 0.2
+    return ang[ok], on_skin
 
 
 def physics_rows(skin) -> list[dict]:

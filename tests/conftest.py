@@ -17,3 +17,18 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "cuda" in item.keywords and not has_cuda:
             item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def skin():
+    """The synthetic head (mm), loaded once for the synth tests."""
+    from strandcap.synth.head import load_head
+
+    return load_head()
+
+
+@pytest.fixture(scope="session")
+def query(skin):
+    from strandcap.geometry import MeshQuery
+
+    return MeshQuery(skin)

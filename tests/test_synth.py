@@ -15,16 +15,6 @@ from strandcap.synth.grooms import STYLES, make_groom
 from strandcap.synth.head import ASSET, HAIR_AREAS, area_faces, load_head
 
 
-@pytest.fixture(scope="module")
-def skin():
-    return load_head()
-
-
-@pytest.fixture(scope="module")
-def query(skin):
-    return MeshQuery(skin)
-
-
 def test_head_asset_is_a_real_head_in_mm_with_regions(skin):
     assert (ASSET.parent / "LICENSE-CC0.md").is_file()
     lo, hi = skin.bounds()

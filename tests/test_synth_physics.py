@@ -4,23 +4,12 @@ and push-outs that cannot teleport a hair."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from strandcap.core import HeadMesh
+from strandcap.core.polyline import bend_angles
 from strandcap.geometry import MeshQuery
 from strandcap.synth.collide import LaidSegments, _closest_params, settle_step, settle_step_reference
 from strandcap.synth.grooms import _push_out, make_groom
-from strandcap.synth.head import load_head
-
-
-@pytest.fixture(scope="module")
-def skin():
-    return load_head()
-
-
-@pytest.fixture(scope="module")
-def query(skin):
-    return MeshQuery(skin)
 
 
 def _segment_distance(p0, p1, q0, q1) -> float:
@@ -45,6 +34,13 @@ def _grow_flat(n, steps, settle, seed=0, step=0.3, radius=0.05):
         settle(pts[:, k - 1].copy(), new, normals, np.full(n, radius), np.ones(n, bool))
         pts[:, k] = new
     return pts
+
+
+def test_bend_angles_closed_form():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 2, 0], [0, 0, 0], [1, 0, 0]], float)
+    ang = bend_angles(pts, np.array([0, 4, 6]))
+    assert np.isnan(ang[[0, 3, 4, 5]]).all()  # strand ends
+    assert np.allclose(ang[[1, 2]], [90.0, 0.0])
 
 
 def test_settling_kernel_matches_the_plain_loop():
@@ -126,15 +122,9 @@ def test_push_out_leaves_deep_points_and_slides_instead_of_jumping():
 
 def test_sliding_hairs_do_not_fold_back_on_the_skin(skin, query):
     def bends_on_skin(g):
-        pts = g.points.astype(np.float64)
-        t = np.diff(pts, axis=0)
-        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-        ang = np.degrees(np.arccos(np.clip(np.sum(t[1:] * t[:-1], 1), -1, 1)))
-        ok = np.ones(len(ang), bool)
-        for o in g.offsets[1:-1]:
-            ok[o - 2 : o] = False  # pairs spanning two strands
-        on_skin = query.closest(pts[1:-1]).signed_distance < 0.2
-        return ang[ok & on_skin]
+        ang = bend_angles(g.points, g.offsets)
+        ok = np.isfinite(ang)
+        return ang[ok][query.closest(g.points[ok]).signed_distance < 0.2]
 
     old = bends_on_skin(make_groom("long_beard", skin, seed=0, count=300))
     new = bends_on_skin(make_groom("long_beard", skin, seed=0, count=300, slide=True))

@@ -143,6 +143,24 @@ def resample_spacing(
     return out, new_offsets
 
 
+def bend_angles(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Angle between the segments into and out of every point, degrees ``(P,)``: NaN at each
+    strand's first and last point (and where a segment has zero length)."""
+    p = points.astype(np.float64)
+    out = np.full(p.shape[0], np.nan)
+    if p.shape[0] < 3:
+        return out
+    seg = np.diff(p, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    cos = np.sum(seg[1:] * seg[:-1], axis=1) / np.maximum(length[1:] * length[:-1], 1e-300)
+    ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    ang[(length[1:] == 0) | (length[:-1] == 0)] = np.nan
+    out[1:-1] = ang
+    out[np.asarray(offsets[:-1])] = np.nan
+    out[np.asarray(offsets[1:]) - 1] = np.nan
+    return out
+
+
 def unit(v: np.ndarray) -> np.ndarray:
     """``v (..., 3)`` scaled to unit length along the last axis (zero vectors stay ~0)."""
     return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)
