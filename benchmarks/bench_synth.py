@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
-from strandcap.core.polyline import bend_angles  # noqa: E402
+from strandcap.core.polyline import bend_angles, segment_lengths  # noqa: E402
 from strandcap.eval.stacking import stacked_share  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import load_capture  # noqa: E402
@@ -66,8 +66,7 @@ def physics_rows(skin) -> list[dict]:
             s = make_groom(name, skin, seed=0, count=count, **kw)
             sec = time.perf_counter() - t
             ang, on_skin = bends(s, query)
-            seg = np.linalg.norm(np.diff(s.points.astype(np.float64), axis=0), axis=1)
-            seg[s.offsets[1:-1] - 1] = 0.0
+            seg = segment_lengths(s.points, s.offsets)
 
             def q3(a):
                 return " / ".join(f"{x:.1f}" for x in np.quantile(a, [0.5, 0.9, 0.99])) if len(a) else "-"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from strandcap.core import HeadMesh
-from strandcap.core.polyline import bend_angles
+from strandcap.core.polyline import bend_angles, segment_lengths
 from strandcap.geometry import MeshQuery
 from strandcap.synth.collide import LaidSegments, _closest_params, settle_step, settle_step_reference
 from strandcap.synth.grooms import _push_out, make_groom
@@ -135,6 +135,5 @@ def test_sliding_hairs_do_not_fold_back_on_the_skin(skin, query):
 
 def test_long_beard_hairs_have_no_straight_jumps(skin):
     g = make_groom("long_beard", skin, seed=0, count=300)
-    seg = np.linalg.norm(np.diff(g.points.astype(np.float64), axis=0), axis=1)
-    seg[g.offsets[1:-1] - 1] = 0.0
+    seg = segment_lengths(g.points, g.offsets)
     assert seg.max() < 1.0  # 0.5 mm steps; the old push-out made jumps of up to 46 mm
