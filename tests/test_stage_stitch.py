@@ -318,3 +318,18 @@ def test_swap_candidates_of_some_rows_are_the_pairs_that_touch_them():
     every = swap_candidates_reference(points, strand_id, 0.15)
     ref = {(a, b) for a, b in zip(*(x.tolist() for x in every), strict=True) if a in near or b in near}
     assert len(ref) > 10 and got == ref
+
+
+def test_a_join_made_far_away_does_not_loosen_the_overlap_tests():
+    """The overlap reach is fixed for a stitch run: a long joint segment made by OverlapMerge
+    on one hair must not make a strand on a neighbouring hair elsewhere "enclosed"."""
+    x = np.arange(0, 10.01, 0.3)
+    hair = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+    xn = np.arange(3, 6.01, 0.3)
+    neighbour = np.c_[xn, np.full_like(xn, 0.32), np.zeros_like(xn)]  # 0.32 mm beside it
+    far = np.c_[x, np.full_like(x, 20.0), np.zeros_like(x)]
+    piece_a, piece_b = far[:20], far[15:] + [0, 0.25, 0]  # two pieces of one far hair
+    cfg = StitchConfig()
+    s = stitch(Strands.from_list([hair, neighbour, piece_a, piece_b]), cfg)
+    assert s.n_strands == 3  # the far pieces merged; the neighbour kept
+    assert any(np.allclose(p[:, 1], 0.32) for p in s)

@@ -399,13 +399,14 @@ def _overlap_reach(s: Strands, cfg: StitchConfig) -> float:
     return cfg.enclosed_mm + 0.5 * (float(seg.max()) if len(seg) else 0.0)
 
 
-def _overlap_runs(s: Strands, cfg: StitchConfig):
+def _overlap_runs(s: Strands, cfg: StitchConfig, reach: float | None = None):
     """Where each strand runs along a longer one (proximity among each point's nearest
     ``cfg.overlap_neighbours`` within the overlap reach, tangents
     within ``enclosed_deg``). Per (short, long) pair, sorted by (short, long): the number of
     covered points of the short strand, its first/last covered point, the matching positions
     on the long strand (each covered point's closest point there), and whether those positions
-    are monotonic (projection monotonicity). None if no pair.
+    are monotonic (projection monotonicity). None if no pair. ``reach``: the search radius, mm
+    (default :func:`_overlap_reach` of ``s``; :func:`stitch` fixes it for a whole run).
 
     One compiled pass per strand over a :class:`PointGrid` of all points (the nearest
     ``cfg.overlap_neighbours`` within reach), in threads; :func:`_overlap_runs_reference` is
@@ -418,7 +419,7 @@ def _overlap_runs(s: Strands, cfg: StitchConfig):
     tan = np.ascontiguousarray(s.tangents(), np.float64)
     sid = np.repeat(np.arange(s.n_strands), s.counts)
     length = s.arc_lengths().astype(np.float64)
-    reach = _overlap_reach(s, cfg)
+    reach = _overlap_reach(s, cfg) if reach is None else float(reach)
     grid = PointGrid(pts, reach)
     if _crowded(grid, cfg.overlap_neighbours):
         # the nearest few of a crowded point lie within a shell or two of half-reach cells
@@ -609,9 +610,10 @@ def _overlap_runs_reference(s: Strands, cfg: StitchConfig):
     }
 
 
-def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
-    """Drop strands almost entirely contained in a longer strand: ``(kept, number dropped)``."""
-    runs = _overlap_runs(s, cfg)
+def enclosed_prune(s: Strands, cfg: StitchConfig, reach: float | None = None) -> tuple[Strands, int]:
+    """Drop strands almost entirely contained in a longer strand: ``(kept, number dropped)``.
+    ``reach``: the overlap tests' search radius, mm (default: from ``s``, :func:`_overlap_reach`)."""
+    runs = _overlap_runs(s, cfg, reach)
     if runs is None:
         return s, 0
     covered = runs["count"] / s.counts[runs["short"]]
@@ -620,11 +622,12 @@ def enclosed_prune(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     return s[~drop], int(drop.sum())
 
 
-def overlap_merge(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+def overlap_merge(s: Strands, cfg: StitchConfig, reach: float | None = None) -> tuple[Strands, int]:
     """Fuse strand pairs whose ends trace the same hair: the shorter strand's end runs along
     the longer strand's end; the union keeps the longer strand and the short one's remainder.
-    Each strand merges at most once per call. Returns ``(strands, number of merges)``."""
-    runs = _overlap_runs(s, cfg)
+    Each strand merges at most once per call. Returns ``(strands, number of merges)``.
+    ``reach``: as for :func:`enclosed_prune`."""
+    runs = _overlap_runs(s, cfg, reach)
     if runs is None:
         return s, 0
     a, b, cnt = runs["short"], runs["long"], runs["count"]
@@ -900,11 +903,20 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
     changes or ``cfg.rounds`` rounds have run (paper: 30); then up to :data:`SWAP_PASSES`
     crossing-swap passes and :func:`drop_isolated`."""
     cfg = cfg or StitchConfig()
+    # One overlap reach for the whole run, from the traced strands, whose segments the tracing
+    # step sets. Taken afresh at each call it grew with the longest link or join the rounds had
+    # made anywhere (0.40 -> 0.53 mm over four rounds on a 1M-Gaussian beard) and loosened the
+    # proximity test for every strand, so strands on neighbouring hairs were pruned as enclosed:
+    # stage-I-like dense beard 18,782 strands and 197.8 m of hair, against 19,331 and 202.1 m
+    # with one reach (GT 20,000 and 201.9 m), SC within 0.003 on every groom, and the rounds
+    # settle sooner (the 4.2M-Gaussian long beard's stitch 66 -> 48 s; benchmarks/README.md,
+    # twenty-first session).
+    reach = _overlap_reach(s, cfg)
     for _ in range(cfg.rounds):
-        s, pruned = enclosed_prune(s, cfg)
+        s, pruned = enclosed_prune(s, cfg, reach)
         s, _ = junction_cleanup(s, cfg)
         s, links = tip_link_round(s, cfg)
-        s, merges = overlap_merge(s, cfg)
+        s, merges = overlap_merge(s, cfg, reach)
         # re-paired junctions do not extend the rounds: on the dense beard counting them added
         # a fourth round (+20% time) that changed F1 / SC by nothing
         if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
