@@ -320,16 +320,16 @@ def test_swap_candidates_of_some_rows_are_the_pairs_that_touch_them():
     assert len(ref) > 10 and got == ref
 
 
-def test_a_join_made_far_away_does_not_loosen_the_overlap_tests():
-    """The overlap reach is fixed for a stitch run: a long joint segment made by OverlapMerge
-    on one hair must not make a strand on a neighbouring hair elsewhere "enclosed"."""
+def test_enclosed_means_within_enclosed_mm_of_the_longer_strands_segments():
+    """A strand is enclosed by its distance to the longer strand's polyline, in closed form:
+    0.1 mm beside it (under enclosed_mm = 0.15) it is pruned, 0.2 mm beside it it is kept, though
+    each of its points lies within 0.23 mm of a vertex, inside the search reach of 0.3 mm."""
+    from strandcap.stages.tracing.stitching import enclosed_prune
+
     x = np.arange(0, 10.01, 0.3)
     hair = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
-    xn = np.arange(3, 6.01, 0.3)
-    neighbour = np.c_[xn, np.full_like(xn, 0.32), np.zeros_like(xn)]  # 0.32 mm beside it
-    far = np.c_[x, np.full_like(x, 20.0), np.zeros_like(x)]
-    piece_a, piece_b = far[:20], far[15:] + [0, 0.25, 0]  # two pieces of one far hair
-    cfg = StitchConfig()
-    s = stitch(Strands.from_list([hair, neighbour, piece_a, piece_b]), cfg)
-    assert s.n_strands == 3  # the far pieces merged; the neighbour kept
-    assert any(np.allclose(p[:, 1], 0.32) for p in s)
+    xn = np.arange(3.1, 6.2, 0.3)  # 0.1 mm along from the hair's vertices
+    for offset, dropped in ((0.1, 1), (0.2, 0)):
+        beside = np.c_[xn, np.full_like(xn, offset), np.zeros_like(xn)]
+        s, n = enclosed_prune(Strands.from_list([hair, beside]), StitchConfig(enclosed_mm=0.15))
+        assert n == dropped and s.n_strands == 2 - dropped

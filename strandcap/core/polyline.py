@@ -161,6 +161,16 @@ def bend_angles(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return out
 
 
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each point ``p (N, 3)`` to the segment ``a (N, 3)``-``b (N, 3)`` (a point
+    where ``a == b``)."""
+    ab = b - a
+    den = np.einsum("nd,nd->n", ab, ab)
+    t = np.einsum("nd,nd->n", p - a, ab) / np.where(den > 0, den, 1.0)
+    t = np.clip(np.where(den > 0, t, 0.0), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
 def unit(v: np.ndarray) -> np.ndarray:
     """``v (..., 3)`` scaled to unit length along the last axis (zero vectors stay ~0)."""
     return v / (np.linalg.norm(v, axis=-1, keepdims=True) + 1e-12)

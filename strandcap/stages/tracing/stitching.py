@@ -47,7 +47,17 @@ class StitchConfig:
             gives no value). Coarse footprints raise it further (``adapt_to_footprint``).
         enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
             points lie (this fraction of them) within enclosed_mm of one longer strand, with
-            tangents within enclosed_deg and in monotonic order along it.
+            tangents within enclosed_deg and in monotonic order along it. OverlapMerge's runs
+            use the same test. Within enclosed_mm of the strand's segments: until 2026-12-18 a
+            point counted as covered when a vertex of the longer strand lay within enclosed_mm
+            plus half the longest segment of the whole groom, 0.29-0.40 mm for 0.15 mm on
+            traced strands, and more as the rounds' joins grew the longest segment. That pruned
+            and merged strands that run on a neighbouring hair 0.15-0.4 mm aside, the spacing of
+            brow and beard hairs. Stage-I-like SC rose on every groom: eyebrow 0.782 / 0.856 /
+            0.963 -> 0.807 / 0.875 / 0.967 (1,525 -> 1,609 strands for 2,400 hairs), dense beard
+            0.940 / 0.984 / 0.986 -> 0.945 / 0.985 / 0.987 (18,782 -> 19,861 strands for 20,000;
+            hair length 0.98x -> 1.03x the GT's), eyelash 0.988 -> 0.989, long beard (5,000)
+            0.938 -> 0.939 at the loosest threshold (benchmarks/README.md, twenty-first session).
         min_overlap_points: OverlapMerge fuses two strands whose ends run together over at
             least this many points.
         overlap_neighbours: the overlap tests look at each point's this many nearest points
@@ -405,8 +415,10 @@ def _overlap_runs(s: Strands, cfg: StitchConfig, reach: float | None = None):
     within ``enclosed_deg``). Per (short, long) pair, sorted by (short, long): the number of
     covered points of the short strand, its first/last covered point, the matching positions
     on the long strand (each covered point's closest point there), and whether those positions
-    are monotonic (projection monotonicity). None if no pair. ``reach``: the search radius, mm
-    (default :func:`_overlap_reach` of ``s``; :func:`stitch` fixes it for a whole run).
+    are monotonic (projection monotonicity). None if no pair. A point is covered by a longer
+    strand when it lies within ``enclosed_mm`` of that strand's segments at one of the point's
+    nearest few; ``reach``, the radius they are searched in, mm (default :func:`_overlap_reach`
+    of ``s``; :func:`stitch` fixes it for a whole run).
 
     One compiled pass per strand over a :class:`PointGrid` of all points (the nearest
     ``cfg.overlap_neighbours`` within reach), in threads; :func:`_overlap_runs_reference` is
@@ -426,7 +438,7 @@ def _overlap_runs(s: Strands, cfg: StitchConfig, reach: float | None = None):
         grid = PointGrid(pts, 0.5 * reach)
     cos_t = float(np.cos(np.radians(cfg.enclosed_deg)))
     cells = grid.arrays()
-    args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cos_t)
+    args = (pts, tan, sid, s.offsets.astype(np.int64), length, reach * reach, cfg.enclosed_mm**2, cos_t)
     args += (int(cfg.overlap_neighbours), cells)
     # the compiled chunks release the GIL: threads share the strands in contiguous ranges
     workers = numba.get_num_threads()
@@ -461,7 +473,7 @@ def _crowded(grid: PointGrid, n_nearest: int) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
-def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
+def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, e2, cos_t, n_nearest, grid):
     """Strands ``a_lo..a_hi - 1`` (one thread's share): for each point, the closest point of
     every longer strand within reach with tangents within ``cos_t``, reduced per pair in the
     short strand's point order. Rows ``(A, B, count, s_first, s_last, t_first, t_last,
@@ -469,7 +481,7 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_near
     rec = np.empty((1024, 8), np.int64)
     n = 0
     for a_id in range(a_lo, a_hi):
-        pb, pc = _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid)
+        pb, pc = _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, e2, cos_t, n_nearest, grid)
         if n + len(pb) > rec.shape[0]:
             grown = np.empty((2 * (n + len(pb)), 8), np.int64)
             grown[:n] = rec[:n]
@@ -485,6 +497,30 @@ def _overlap_chunk(a_lo, a_hi, pts, tan, sid, offsets, length, r2, cos_t, n_near
 
 
 @numba.njit(cache=True, inline="always")
+def _segment_d2(px, py, pz, pts, i, j):
+    """Squared distance from p to the segment ``pts[i]``-``pts[j]``."""
+    ax, ay, az = pts[i, 0], pts[i, 1], pts[i, 2]
+    ux, uy, uz = pts[j, 0] - ax, pts[j, 1] - ay, pts[j, 2] - az
+    wx, wy, wz = px - ax, py - ay, pz - az
+    den = ux * ux + uy * uy + uz * uz
+    t = 0.0 if den <= 0 else min(max((wx * ux + wy * uy + wz * uz) / den, 0.0), 1.0)
+    dx, dy, dz = wx - t * ux, wy - t * uy, wz - t * uz
+    return dx * dx + dy * dy + dz * dz
+
+
+@numba.njit(cache=True)
+def _polyline_d2(px, py, pz, pts, k, o0, o1):
+    """Squared distance from p to the one or two segments of the polyline ``pts[o0:o1]`` at its
+    point k (the point itself for a one-point polyline)."""
+    best = (px - pts[k, 0]) ** 2 + (py - pts[k, 1]) ** 2 + (pz - pts[k, 2]) ** 2
+    if k > o0:
+        best = min(best, _segment_d2(px, py, pz, pts, k - 1, k))
+    if k < o1 - 1:
+        best = min(best, _segment_d2(px, py, pz, pts, k, k + 1))
+    return best
+
+
+@numba.njit(cache=True, inline="always")
 def _find(ids, n, value):
     """Index of ``value`` among ``ids[:n]``, or -1 (a strand meets a few dozen others)."""
     for u in range(n):
@@ -494,7 +530,7 @@ def _find(ids, n, value):
 
 
 @numba.njit(cache=True)
-def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, grid):
+def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, e2, cos_t, n_nearest, grid):
     """Partners of strand ``a_id``: ``(ids (P,), records (P, 7))``, a record holding count,
     first / last covered point, t at those, and the up / down step counts."""
     order, start, keys, col_start, origin, cell, dims = grid
@@ -522,6 +558,8 @@ def _overlap_strand(a_id, pts, tan, sid, offsets, length, r2, cos_t, n_nearest, 
             ct = tan[r, 0] * tan[k, 0] + tan[r, 1] * tan[k, 1] + tan[r, 2] * tan[k, 2]
             if abs(ct) <= cos_t:
                 continue
+            if _polyline_d2(px, py, pz, pts, k, offsets[b_id], offsets[b_id + 1]) > e2:
+                continue  # within reach of k, but not within enclosed_mm of b's segments at k
             t = k - offsets[b_id]
             found = _find(nb_b, m, b_id)
             if found < 0:
@@ -578,6 +616,14 @@ def _overlap_runs_reference(s: Strands, cfg: StitchConfig):
     other = sid[idx]
     ok = (other != sid[rows]) & (length[other] > length[sid[rows]])
     ok &= np.abs(np.sum(tan[rows] * tan[idx], 1)) > np.cos(np.radians(cfg.enclosed_deg))
+    rows, idx, other = rows[ok], idx[ok], other[ok]
+    # within enclosed_mm of the other strand's one or two segments at that point
+    first, last = s.offsets[other], s.offsets[other + 1] - 1
+    d = np.linalg.norm(pts[rows] - pts[idx], axis=1)
+    for step, has in ((-1, idx > first), (1, idx < last)):
+        nb = np.where(has, idx + step, idx)
+        d = np.minimum(d, polyline.point_segment_distance(pts[rows], pts[idx], pts[nb]))
+    ok = d <= cfg.enclosed_mm
     rows, idx, other = rows[ok], idx[ok], other[ok]
     if not len(rows):
         return None
@@ -903,14 +949,10 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
     changes or ``cfg.rounds`` rounds have run (paper: 30); then up to :data:`SWAP_PASSES`
     crossing-swap passes and :func:`drop_isolated`."""
     cfg = cfg or StitchConfig()
-    # One overlap reach for the whole run, from the traced strands, whose segments the tracing
-    # step sets. Taken afresh at each call it grew with the longest link or join the rounds had
-    # made anywhere (0.40 -> 0.53 mm over four rounds on a 1M-Gaussian beard) and loosened the
-    # proximity test for every strand, so strands on neighbouring hairs were pruned as enclosed:
-    # stage-I-like dense beard 18,782 strands and 197.8 m of hair, against 19,331 and 202.1 m
-    # with one reach (GT 20,000 and 201.9 m), SC within 0.003 on every groom, and the rounds
-    # settle sooner (the 4.2M-Gaussian long beard's stitch 66 -> 48 s; benchmarks/README.md,
-    # twenty-first session).
+    # One search reach for the whole run, from the traced strands, whose segments the tracing
+    # step sets; taken afresh at each call it grew with the longest link or join the rounds had
+    # made anywhere (0.40 -> 0.53 mm over four rounds on a 1M-Gaussian beard), and so did the
+    # cost of every later call (see ``enclosed_mm``).
     reach = _overlap_reach(s, cfg)
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg, reach)
