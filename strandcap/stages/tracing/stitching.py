@@ -65,7 +65,8 @@ class StitchConfig:
             benchmarks/README.md was measured with: on the eyebrow demo, taking every point
             within reach pruned to 5,969 strands and F1 / SC 0.889 / 0.778, against 7,606 and
             0.903 / 0.783 (dense coarse traces hold many near-duplicates, and the nearer ones
-            are the better aligned).
+            are the better aligned). That was with the vertex test ``enclosed_mm`` describes;
+            with the exact test, 32 scores as 12 to the digit on the stage-I-like grooms.
         min_change_fraction: stop early once a round changes fewer than this fraction of the
             strands (later rounds only touch a handful and cost as much as the first; on the
             eyebrow demo 0.01 instead of 0.001 gave the same F1/SC in a third of the time).
