@@ -137,3 +137,27 @@ def test_long_beard_hairs_have_no_straight_jumps(skin):
     g = make_groom("long_beard", skin, seed=0, count=300)
     seg = segment_lengths(g.points, g.offsets)
     assert seg.max() < 1.0  # 0.5 mm steps; the old push-out made jumps of up to 46 mm
+
+
+def test_root_clearance_leaves_the_root_at_its_slope_and_eases_onto_the_height():
+    from strandcap.synth.grooms import SKIN_CLEARANCE_MM, root_clearance
+
+    rise = np.array([0.2, 1.0])
+    assert np.allclose(root_clearance(0.0, rise), 0.0)
+    s = 1e-4  # the slope at the root is the rise (tan of the elevation)
+    assert np.allclose(root_clearance(s, rise) / s, rise, rtol=1e-3)
+    assert np.allclose(root_clearance(50.0, rise), SKIN_CLEARANCE_MM)
+
+
+def test_brow_hairs_leave_their_roots_at_their_elevation_without_a_kink(skin, query):
+    g = make_groom("eyebrow", skin, seed=0, count=300)  # elevation 8-18 deg
+    first = g.points[g.offsets[:-1] + 1] - g.points[g.offsets[:-1]]
+    second = g.points[g.offsets[:-1] + 3] - g.points[g.offsets[:-1] + 1]
+    normals = query.closest(g.points[g.offsets[:-1]]).normals
+    unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
+    elevation = np.degrees(np.arcsin(np.sum(unit(first) * normals, 1)))
+    kink = np.degrees(np.arccos(np.clip(np.sum(unit(first) * unit(second), 1), -1, 1)))
+    # growth noise and curl move the first step by a few degrees; the old constant clearance
+    # lifted the first point 0.15 mm: elevations of 30-40 deg and a median kink of 28 deg
+    assert np.percentile(elevation, 5) > 4 and np.percentile(elevation, 95) < 22
+    assert np.median(kink) < 8

@@ -255,6 +255,8 @@ def grow(
     skin_normals = normals
     # a push-out longer than this is a fold's or the open neck's artefact (see _push_out)
     max_move = np.maximum(2.0 * step, 1.0)
+    # the hair rises off the skin at its elevation and eases onto its resting height
+    rise = np.maximum(np.tan(elev), np.tan(np.radians(5.0)))
     laid = None
     if style.contact > 0:
         r_max = 0.5 * style.width_mm * style.contact
@@ -279,7 +281,8 @@ def grow(
             wave = (style.wave_amplitude_mm * w * np.cos(w * arc + phase) * step)[:, None] * wave_axis
         free = pts[:, k - 1] + d * step[:, None] + wave
         pts[:, k] = free
-        skin_normals = _push_out(pts[:, k], q, 0.15, pts[:, k - 1], skin_normals, max_move)
+        clearance = root_clearance(arc, rise)
+        skin_normals = _push_out(pts[:, k], q, clearance, pts[:, k - 1], skin_normals, max_move)
         if laid is not None:
             # the segment's radius where it ends, as the widths taper below
             radius = 0.5 * style.width_mm * style.contact * (1.0 - 0.7 * k / steps)
@@ -315,9 +318,28 @@ def grow(
     )
 
 
-def _push_out(p, q: MeshQuery, min_clearance: float, prev, prev_normals, max_move) -> np.ndarray:
-    """Move points ``p (N, 3)`` closer than ``min_clearance`` mm to the skin (or inside it) back
-    out, in place; returns the skin normal at each point's closest skin point ``(N, 3)``.
+#: Height over the skin (mm) that grown hair is kept at, away from its root.
+SKIN_CLEARANCE_MM = 0.15
+
+
+def root_clearance(arc, rise, height: float = SKIN_CLEARANCE_MM) -> np.ndarray:
+    """Least height over the skin ``(N,)`` mm of a hair's point at arc length ``arc`` (mm, ``(N,)``
+    or scalar) from its root: ``height * (1 - exp(-arc * rise / height))``, which leaves the
+    root with slope ``rise (N,)`` (tan of its elevation) and eases onto ``height``.
+
+    A constant ``height`` from the first step on lifted every hair's first point 0.15 mm off its
+    root, a kink of 28 deg (median; 31% over 30 deg) between its first segment and the next on
+    the eyebrow, against its 8-18 deg elevation: the stage-I-like brow's strands, which run
+    along the hair, missed the kinked segment at SC's angle thresholds (evaluated without each
+    GT hair's first point, SC rose from 0.807 / 0.875 / 0.967 to 0.838 / 0.899 / 0.973;
+    benchmarks/README.md, twenty-first session)."""
+    return height * (1.0 - np.exp(-np.asarray(arc, np.float64) * rise / height))
+
+
+def _push_out(p, q: MeshQuery, min_clearance, prev, prev_normals, max_move) -> np.ndarray:
+    """Move points ``p (N, 3)`` closer than ``min_clearance`` (mm, scalar or ``(N,)``) to the
+    skin (or inside it) back out, in place; returns the skin normal at each point's closest skin
+    point ``(N, 3)``.
 
     A point that went deep into the skin at a fold (under the chin, at the lips) can have its
     closest skin point far away: pushing it there would add a straight jump of tens of mm to
@@ -328,11 +350,12 @@ def _push_out(p, q: MeshQuery, min_clearance: float, prev, prev_normals, max_mov
     """
     r = q.closest(p)
     normals = r.normals.copy()
+    min_clearance = np.broadcast_to(np.asarray(min_clearance, np.float64), (len(p),))
     # one step cannot go deeper than a step into the skin: a deeper "inside" is the sign of the
     # head's open neck cut seen from below, where a long beard hangs
     bad = (r.signed_distance < min_clearance) & (r.signed_distance > -max_move)
     if np.any(bad):
-        out = r.points[bad] + r.normals[bad] * min_clearance
+        out = r.points[bad] + r.normals[bad] * min_clearance[bad, None]
         jump = np.linalg.norm(out - prev[bad], axis=1) > max_move[bad]
         if np.any(jump):
             idx = np.flatnonzero(bad)[jump]
@@ -340,8 +363,9 @@ def _push_out(p, q: MeshQuery, min_clearance: float, prev, prev_normals, max_mov
             nrm = prev_normals[idx]
             slid = prev[idx] + step - np.sum(step * nrm, 1, keepdims=True) * nrm
             r2 = q.closest(slid)
-            under = r2.signed_distance < min_clearance
-            slid[under] = r2.points[under] + r2.normals[under] * min_clearance
+            c = min_clearance[idx]
+            under = r2.signed_distance < c
+            slid[under] = r2.points[under] + r2.normals[under] * c[under, None]
             out[jump] = slid
             normals[idx] = r2.normals
         p[bad] = out
