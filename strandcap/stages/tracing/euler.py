@@ -119,9 +119,14 @@ TRACE_PRESETS = {
     # the eyebrow demo's stage I output 0.646 / 0.776 / 0.942 -> 0.662 / 0.785 / 0.946 with
     # 628 strands instead of 805 (GT 524). The shift limit alone cost that demo SC 0.005 at
     # 0.5 mm (benchmarks/README.md, fifteenth session).
+    # 20 deg again since stitching's exact overlap test and the root fix in the synthetic grooms
+    # (twenty-first session): stage-I-like eyebrow SC 0.824 / 0.894 / 0.972 -> 0.829 / 0.898 /
+    # 0.975; real stage I output, 25 -> 20 deg: the 1024-px brow 0.798 / 0.868 / 0.963 -> 0.806 /
+    # 0.873 / 0.964, the 512-px demo brow 0.641 / 0.763 / 0.935 -> 0.648 / 0.766 / 0.935, the
+    # demo's new groom 0.661 / 0.789 / 0.940 -> 0.671 / 0.797 / 0.937 (F1 higher on all four).
     "eyebrow": TraceConfig(
         radius_mm=0.2,
-        angle_deg=25.0,
+        angle_deg=20.0,
         cylinder_mm=0.06,
         lateral_sigma_mm=0.05,
         angular_sigma_deg=6.0,
