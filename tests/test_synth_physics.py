@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from strandcap.core import HeadMesh
-from strandcap.core.polyline import bend_angles, segment_lengths
+from strandcap.core.polyline import bend_angles, segment_lengths, unit
 from strandcap.geometry import MeshQuery
 from strandcap.synth.collide import LaidSegments, _closest_params, settle_step, settle_step_reference
 from strandcap.synth.grooms import _push_out, make_groom
@@ -154,7 +154,6 @@ def test_brow_hairs_leave_their_roots_at_their_elevation_without_a_kink(skin, qu
     first = g.points[g.offsets[:-1] + 1] - g.points[g.offsets[:-1]]
     second = g.points[g.offsets[:-1] + 3] - g.points[g.offsets[:-1] + 1]
     normals = query.closest(g.points[g.offsets[:-1]]).normals
-    unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
     elevation = np.degrees(np.arcsin(np.sum(unit(first) * normals, 1)))
     kink = np.degrees(np.arccos(np.clip(np.sum(unit(first) * unit(second), 1), -1, 1)))
     # growth noise and curl move the first step by a few degrees; the old constant clearance
