@@ -8,6 +8,7 @@
     .venv/bin/python benchmarks/bench_tracing.py retrace    # the tracer's retrace test on and off
     .venv/bin/python benchmarks/bench_tracing.py chains     # strands joining hairs end to end
     .venv/bin/python benchmarks/bench_tracing.py generators # the quality rows per groom generator
+    .venv/bin/python benchmarks/bench_tracing.py subjects   # the quality rows over the paper's n grooms
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
@@ -28,7 +29,9 @@ chains rows give each groom's chained share (strands that run from one hair's en
 another's, ``strandcap.eval.chaining``), the scores of the same strands cut at those hand-overs,
 and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the default groom
 generator, with hairs that slide along the skin (``slide=True``) and with hair-hair contact
-too (``contact=1``, ``strandcap.synth.collide``).
+too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality rows over
+as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``: eyebrow 5,
+eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
 """
 
 from __future__ import annotations
@@ -72,6 +75,8 @@ PAPER = {
     "eyelash": (0.729, 0.641, 0.972, 0.966, 0.996, 0.996),
     "beard": (0.922, 0.630, 0.992, 0.867, 0.996, 0.991),
 }
+#: subjects the paper's Table 2 averages per region (its n)
+PAPER_SUBJECTS = {"eyebrow": 5, "eyelash": 4, "beard": 3}
 ROOT_GOAL = {"eyebrow": 0.98, "eyelash": 0.98, "beard": 0.95, "mustache": 0.95}
 GRAVITY = (0.0, -1.0, 0.0)
 #: grooms (seeds) the opacity ablation is paired over
@@ -171,6 +176,53 @@ def quality_row(
         "support": support_record,
         "seconds": steps,
     }
+
+
+def subject_rows(skin, q):
+    """The quality rows averaged over ``PAPER_SUBJECTS[hair]`` grooms (seeds 0..n-1, each a new
+    groom and its stage-I-like Gaussians), as the paper's Table 2 averages F1 and SC over n
+    subjects: the mean, the standard deviation over the grooms and the lowest groom per score,
+    against the paper's row (goal met when the means reach it and the lowest root accuracy its
+    goal). Seeds vary hair placement, lengths and curl within one style, not the style itself."""
+    rows = []
+    for groom in ("eyebrow", "eyelash", "beard"):
+        hair = STYLES[groom].hair_type
+        n = PAPER_SUBJECTS[hair]
+        scores, roots, seconds = [], [], []
+        for seed in range(n):
+            gt = make_groom(groom, skin, seed=seed)
+            g = gaussians_from_strands(gt, skin, None, seed=seed)
+            t = time.perf_counter()
+            s, _ = pipeline(g, skin, q, hair)
+            seconds.append(time.perf_counter() - t)
+            ev = evaluate(s, gt, region=hair)
+            scores.append([y for x in ev.scores for y in (x.f1, x.sc)])
+            roots.append(min(x.root_accuracy for x in ev.scores))
+        a = np.array(scores)
+        mean, sd, low = a.mean(0), a.std(0, ddof=1), a.min(0)
+        paper = PAPER[hair]
+        pairs = [(0, 1), (2, 3), (4, 5)]
+        rows.append(
+            {
+                "benchmark": f"{groom}, {n} grooms (the paper's n): stages II+III, "
+                f"{np.mean(seconds):.1f} s a groom",
+                "value": "mean F1, SC "
+                + " / ".join(f"{mean[i]:.4f}, {mean[j]:.4f}" for i, j in pairs)
+                + "; sd "
+                + " / ".join(f"{sd[i]:.4f}, {sd[j]:.4f}" for i, j in pairs)
+                + "; lowest groom "
+                + " / ".join(f"{low[i]:.4f}, {low[j]:.4f}" for i, j in pairs)
+                + f"; root acc mean {np.mean(roots):.3f}, lowest {min(roots):.3f}",
+                "goal": "paper "
+                + " / ".join(f"{paper[i]:.3f}, {paper[j]:.3f}" for i, j in pairs)
+                + f"; root >= {ROOT_GOAL[hair]}",
+                "ok": bool(np.all(mean >= np.array(paper)) and min(roots) >= ROOT_GOAL[hair]),
+                "scores": a.tolist(),
+                "root_accuracy": roots,
+                "seconds": seconds,
+            }
+        )
+    return rows
 
 
 #: the default groom generator, hairs that slide along the skin, and sliding with hair-hair contact
@@ -577,7 +629,17 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
-    parts = ("quality", "ablations", "scale", "ceiling", "calibrated", "retrace", "chains", "generators")
+    parts = (
+        "quality",
+        "ablations",
+        "scale",
+        "ceiling",
+        "calibrated",
+        "retrace",
+        "chains",
+        "generators",
+        "subjects",
+    )
     unknown = [w for w in what if w not in parts]
     if unknown:
         raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
@@ -602,6 +664,8 @@ def main():
         rows += chain_rows(skin, q)
     if "generators" in what:
         rows += generator_rows(skin, q)
+    if "subjects" in what:
+        rows += subject_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 
