@@ -9,6 +9,7 @@
     .venv/bin/python benchmarks/bench_tracing.py chains     # strands joining hairs end to end
     .venv/bin/python benchmarks/bench_tracing.py generators # the quality rows per groom generator
     .venv/bin/python benchmarks/bench_tracing.py subjects   # the quality rows over the paper's n grooms
+    .venv/bin/python benchmarks/bench_tracing.py face       # lashes, brows and a beard in one trace
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates
@@ -31,7 +32,10 @@ and on the eyebrow shorter TipLink reaches. The generators rows run the quality 
 generator, with hairs that slide along the skin (``slide=True``) and with hair-hair contact
 too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality rows over
 as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``: eyebrow 5,
-eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
+eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row. The face
+rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
+``region="auto"`` (each region's Gaussians with its preset), against each region traced alone
+and against one preset (the beard's) for all.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
+from strandcap.core import GaussianSet, Strands  # noqa: E402
 from strandcap.eval import THRESHOLDS, evaluate, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
@@ -220,6 +225,59 @@ def subject_rows(skin, q):
                 "scores": a.tolist(),
                 "root_accuracy": roots,
                 "seconds": seconds,
+            }
+        )
+    return rows
+
+
+#: the full face's grooms: (groom, hair count or None for the style's own)
+FACE_GROOMS = (("eyelash", None), ("eyebrow", None), ("beard", 5000))
+
+
+def face_rows(skin, q):
+    """Eyelashes, eyebrows and a 5,000-hair beard on one head, their stage-I-like Gaussians in
+    one set. Three arms, F1 / SC / root accuracy per region (a region's strands, by the region
+    stage III gave them, against its ground truth; mustache strands count as the beard's):
+    each groom's Gaussians traced alone with its region's preset (what the paper does, one
+    capture per region); all of them in one run with ``region="auto"``; and all in one run with
+    the beard's preset (``region="beard"`` for tracing, grounding per region by the labels: what
+    ``strandcap trace --region auto`` did before 2026-12-20)."""
+    grooms = [(name, make_groom(name, skin, seed=0, count=n)) for name, n in FACE_GROOMS]
+    gauss = [gaussians_from_strands(gt, skin, None, seed=0) for _, gt in grooms]
+    together = GaussianSet.concatenate(gauss)
+    hair_of = {name: STYLES[name].hair_type for name, _ in grooms}
+
+    def scores(s, name, gt):
+        regions = np.array(s.region_names, object)
+        want = {"beard": ("beard", "mustache")}.get(hair_of[name], (hair_of[name],))
+        ev = evaluate(s[np.isin(regions, want)], gt, region=hair_of[name])
+        return f"{name} {fmt_scores(ev)}, root {min(x.root_accuracy for x in ev.scores):.3f}", ev
+
+    rows = []
+    t = time.perf_counter()
+    alone = [pipeline(g, skin, q, hair_of[name])[0] for (name, _), g in zip(grooms, gauss, strict=True)]
+    t_alone = time.perf_counter() - t
+    arms = [("each region alone (its preset)", Strands.concatenate(alone), t_alone)]
+    for label, tracing in (
+        ("one run, region auto", TracingConfig(region="auto")),
+        ("one run, the beard's preset for all", TracingConfig(region="beard")),
+    ):
+        t = time.perf_counter()
+        s, _ = pipeline(together, skin, q, "auto", tracing=tracing, grounding=GroundingConfig(region="auto"))
+        arms.append((label, s, time.perf_counter() - t))
+    for label, s, sec in arms:
+        texts, record = [], {}
+        for name, gt in grooms:
+            text, ev = scores(s, name, gt)
+            texts.append(text)
+            record[name] = ev.to_dict()
+        rows.append(
+            {
+                "benchmark": f"full face ({len(together)} Gaussians), {label}: {s.n_strands} strands, "
+                f"stages II+III {sec:.1f} s",
+                "value": "; ".join(texts),
+                "evaluation": record,
+                "seconds": sec,
             }
         )
     return rows
@@ -639,6 +697,7 @@ def main():
         "chains",
         "generators",
         "subjects",
+        "face",
     )
     unknown = [w for w in what if w not in parts]
     if unknown:
@@ -666,6 +725,8 @@ def main():
         rows += generator_rows(skin, q)
     if "subjects" in what:
         rows += subject_rows(skin, q)
+    if "face" in what:
+        rows += face_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
     report("bench_tracing_" + "_".join(what), rows)
 

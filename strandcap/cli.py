@@ -709,7 +709,11 @@ def trace_cmd(
     mesh: Annotated[Path, typer.Option(help="Head mesh file (.obj/.ply/.usd), or a capture folder.")],
     out: Annotated[Path, typer.Option("--out", help="Strands to write (.usdc .usda .hair .npz ...).")],
     region: Annotated[
-        str, typer.Option(help="eyelash, eyebrow, mustache, stubble, beard, or auto (mesh labels).")
+        str,
+        typer.Option(
+            help="eyelash, eyebrow, mustache, stubble, beard, or auto: each region of the mesh's "
+            "labels traced and grounded with its own preset (a full-face capture)."
+        ),
     ] = "beard",
     unit: Annotated[
         str, typer.Option(help="Unit of the Gaussians and mesh files (mm per unit or m/cm/mm).")
@@ -811,7 +815,9 @@ def trace_cmd(
             "gravity": list(g_vec),
             "unit_mm": unit_mm,
             "tracing": dataclasses.asdict(tcfg.with_presets()),
-            "trace_preset": dataclasses.asdict(tcfg.trace_config()),
+            "trace_preset": dataclasses.asdict(tcfg.trace_config())
+            if tcfg.region != "auto"
+            else {r: dataclasses.asdict(c.trace_config()) for r, c in tcfg.presets_by_region().items()},
             "grounding": dataclasses.asdict(gcfg) if ground else None,
             "gaussians": len(g),
             "strands": s.n_strands,
@@ -852,7 +858,7 @@ def _trace_config(region: str, sets) -> tuple:
     from strandcap.stages.grounding import GroundingConfig
     from strandcap.stages.tracing import TracingConfig
 
-    tracing = TracingConfig(region=region if region != "auto" else "beard")
+    tracing = TracingConfig(region=region)
     cfg = apply_overrides(TraceCommandConfig(tracing, GroundingConfig(region=region)), sets)
     tcfg = tracing_in_force(cfg.tracing)
     require_no_problems([*tcfg.problems(), *cfg.grounding.problems()])

@@ -207,6 +207,21 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert not (d / "x.usdc").exists() and not (d / "x.usdc.json").exists()
 
 
+def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
+    import json
+
+    d = eyebrow_gaussians
+    out = d / "auto.npz"
+    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "auto", "--out", out)
+    assert r.returncode == 0, r.stderr
+    s = read_strands(out)
+    assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9
+    rec = json.loads((d / "auto.npz.json").read_text())
+    preset = rec["trace_preset"]
+    assert preset["eyelash"]["step_mm"] == 0.1 and preset["eyebrow"]["radius_mm"] == 0.2
+    assert rec["tracing"]["region"] == "auto" and rec["tracing"]["trace"] is None  # each region's preset
+
+
 def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians):
     import json
 

@@ -130,7 +130,7 @@ def test_angular_table_interpolates_the_kernel_within_3e8(sigma_deg):
     assert table[-1] == 1.0 and table[0] == pytest.approx(np.exp(-((np.pi / 2) ** 2) / (2 * sigma**2)))
 
 
-def test_trace_gaussians_reports_the_same_six_steps_with_or_without_step_zero():
+def test_trace_gaussians_reports_the_same_seven_steps_with_or_without_step_zero():
     from strandcap.stages.tracing import TracingConfig, trace_gaussians
 
     xs = np.linspace(0, 6, 31)
@@ -147,6 +147,7 @@ def test_trace_gaussians_reports_the_same_six_steps_with_or_without_step_zero():
             "mean-shift",
             "trace",
             "stitch",
+            "regions",
         ]
-        assert seen[1][1].startswith("skipped")
+        assert seen[1][1].startswith("skipped") and seen[-1][1] == "skipped: one region (eyebrow)"
         assert s.n_strands >= 1

@@ -1,7 +1,8 @@
 """One entry point for stage III: each strand goes to its region's rule (paper section 3.3).
 
-The region is either given (``GroundingConfig.region``) or read per strand from the mesh's face
-labels at the closest point of the strand's nearer end (``region="auto"``). Beards, mustaches
+The region is either given (``GroundingConfig.region``) or, with ``region="auto"``, the one a
+strand carries (``Strands.region``, which stage II's ``region="auto"`` sets), else read from the
+mesh's face labels at the closest point of the strand's nearer end. Beards, mustaches
 and stubble use the gravity-blended rule, eyelashes proximity, eyebrows the frontal projection.
 """
 
@@ -12,8 +13,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from strandcap.core import HeadMesh, Strands
+from strandcap.core import HAIR_REGIONS, HeadMesh, Strands
 from strandcap.geometry import MeshQuery
+from strandcap.geometry.hair_regions import hair_region_of_label
 from strandcap.stages.grounding.beard import BeardGroundingConfig, ground_beard
 from strandcap.stages.grounding.eyebrow import EyebrowGroundingConfig, ground_eyebrow
 from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_eyelash
@@ -21,25 +23,6 @@ from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_ey
 log = logging.getLogger(__name__)
 
 GROUNDING_REGIONS = ("eyelash", "eyebrow", "mustache", "stubble", "beard")
-#: Mesh label names (lower case, before any ``_l``/``_r``/``.L`` suffix) that mean a hair region.
-LABEL_ALIASES = {
-    "eyelash": "eyelash",
-    "lash": "eyelash",
-    "lid": "eyelash",
-    "upper_lid": "eyelash",
-    "lower_lid": "eyelash",
-    "eyebrow": "eyebrow",
-    "brow": "eyebrow",
-    "mustache": "mustache",
-    "moustache": "mustache",
-    "stubble": "stubble",
-    "beard": "beard",
-    "chin": "beard",
-    "jaw": "beard",
-    "cheek": "beard",
-    "cheeks": "beard",
-    "neck": "beard",
-}
 
 
 #: Stage III fields that must be above 0, that are shares (0 to 1), and that are signed
@@ -66,8 +49,9 @@ class GroundingConfig:
     """Stage III.
 
     Attributes:
-        region: eyelash, eyebrow, mustache, stubble, beard, or "auto" (per strand from the
-            mesh's face labels; unlabelled places use the beard rule, the most general prior).
+        region: eyelash, eyebrow, mustache, stubble, beard, or "auto" (per strand: the region
+            it carries, else the mesh's face labels at its nearer end; unlabelled places use
+            the beard rule, the most general prior).
         beard: rule for beard, mustache and stubble (its ``region`` field is set per call).
         eyelash: rule for eyelashes.
         eyebrow: rule for eyebrows.
@@ -85,16 +69,6 @@ class GroundingConfig:
         from strandcap.config_checks import value_problems
 
         return value_problems(self, "grounding.", POSITIVE_FIELDS, FRACTION_FIELDS, SIGNED_FIELDS)
-
-
-def hair_region_of_label(name: str) -> str | None:
-    """The hair region a mesh label stands for (``"eyebrow_l"`` -> ``"eyebrow"``), or None."""
-    key = name.lower().strip()
-    for suffix in ("_l", "_r", ".l", ".r", "_left", "_right", "-l", "-r"):
-        if key.endswith(suffix):
-            key = key[: -len(suffix)]
-            break
-    return LABEL_ALIASES.get(key)
 
 
 def strand_regions(s: Strands, mesh: HeadMesh, query: MeshQuery) -> np.ndarray:
@@ -129,6 +103,8 @@ def ground(
     q = query or MeshQuery(mesh)
     if cfg.region == "auto":
         regions = strand_regions(s, mesh, q)
+        carried = s.region > 0  # traced per region (stage II's region="auto"), or read from a file
+        regions[carried] = np.array(HAIR_REGIONS, object)[s.region[carried]]
     elif cfg.region in GROUNDING_REGIONS:
         regions = np.full(s.n_strands, cfg.region, object)
     else:

@@ -2,7 +2,9 @@
 
 :class:`TracingConfig` composes the step configs with region presets; :func:`trace_gaussians`
 runs them and reports each step (name, seconds, a short figure) to an optional callback, which
-is how the CLI shows progress per step and the benchmarks collect timings.
+is how the CLI shows progress per step and the benchmarks collect timings. With
+``region="auto"`` every hair region of a labelled head mesh is traced with its own preset
+(``regions.py``: step "regions").
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from strandcap.config_checks import value_problems
-from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
+from strandcap.core import HAIR_REGIONS, Cameras, GaussianSet, HeadMesh, Strands, region_code
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
     MEAN_SHIFT_PRESETS,
@@ -26,14 +28,22 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
+from strandcap.stages.tracing.regions import (
+    FALLBACK_REGION,
+    gaussian_region_codes,
+    require_region_labels,
+    strand_region_codes,
+)
 from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
 from strandcap.stages.tracing.smoothing import SMOOTH_PRESETS, SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import STITCH_PRESETS, StitchConfig, stitch
 
 log = logging.getLogger(__name__)
 
-#: The steps :func:`trace_gaussians` reports, in order (a skipped reorient is reported too).
-TRACE_STEPS = ("filter", "reorient", "split", "mean-shift", "trace", "stitch")
+#: The steps :func:`trace_gaussians` reports, in order (skipped ones are reported too).
+TRACE_STEPS = ("filter", "reorient", "split", "mean-shift", "trace", "stitch", "regions")
+#: The regions ``TracingConfig(region="auto")`` tells apart (as stage III's).
+TRACING_REGIONS = ("eyelash", "eyebrow", "mustache", "stubble", "beard")
 
 #: ``on_step(name, seconds, summary)`` after every step.
 StepCallback = Callable[[str, float, str], None]
@@ -66,7 +76,11 @@ class TracingConfig:
     """Stage II.
 
     Attributes:
-        region: hair region whose tracing preset applies (eyelash: 0.1 mm steps).
+        region: hair region whose tracing preset applies (eyelash: 0.1 mm steps), or "auto":
+            each region of a head mesh with region labels traced with its own preset (a
+            full-face capture; ``regions.py``). With "auto" a group set here (not None) applies
+            to every region, and a group's preset read without a region (``trace_config()``,
+            ``--set``) is the fallback region's, the beard's.
         filter: opacity / effective-rank / inside-mesh filtering and needle splitting.
         reorient: directions of the kept Gaussians re-triangulated from the orientation maps
             (strandcap's step II.0, used when the maps are given; ``reorient.py``).
@@ -91,9 +105,21 @@ class TracingConfig:
     def _preset(self, value, presets: dict):
         if value is not None:
             return value
-        if self.region not in presets:
-            raise ValueError(f"unknown region {self.region!r}; expected one of {', '.join(presets)}")
-        return presets[self.region]
+        region = FALLBACK_REGION if self.region == "auto" else self.region
+        if region not in presets:
+            raise ValueError(f"unknown region {self.region!r}; expected auto or one of {', '.join(presets)}")
+        return presets[region]
+
+    def for_region(self, region: str) -> TracingConfig:
+        """This configuration for one region: the groups set here, the region's presets for the
+        rest (what ``region="auto"`` traces that region's Gaussians with)."""
+        return dataclasses.replace(self, region=region)
+
+    def _steps_in_force(self, region: str) -> str:
+        """What decides how a region's Gaussians are traced, as text: equal texts trace alike
+        (the configs are mutable dataclasses, so not hashable themselves)."""
+        c = self.for_region(region)
+        return repr((c.filter, c.mean_shift_config(), c.trace_config(), c.stitch_config()))
 
     def trace_config(self) -> TraceConfig:
         """The tracing parameters in force: ``trace``, else the region's preset."""
@@ -115,12 +141,23 @@ class TracingConfig:
         """What is wrong with the values in force, one sentence each (empty when all is well):
         every number must be finite and at least 0, the sizes in :data:`POSITIVE_FIELDS` above
         0 and the shares in :data:`FRACTION_FIELDS` at most 1. Checked before a run starts, so a
-        bad ``--set`` fails before stage I."""
+        bad ``--set`` fails before stage I. With ``region="auto"``, every region's."""
+        if self.region == "auto":
+            found = []
+            for region in TRACING_REGIONS:
+                for p in self.for_region(region).problems():
+                    if p not in found:
+                        found.append(p)
+            return found
         return value_problems(self.with_presets(), "tracing.", POSITIVE_FIELDS, FRACTION_FIELDS)
 
     def with_presets(self) -> TracingConfig:
         """A copy with every preset group (None) filled with the region's preset, so that a
-        saved configuration lists the values in force."""
+        saved configuration lists the values in force. With ``region="auto"`` the unset groups
+        stay None (each region's preset: :meth:`presets_by_region` lists them)."""
+        if self.region == "auto":
+            self._preset(None, TRACE_PRESETS)  # an unknown region fails here, as below
+            return self
         return dataclasses.replace(
             self,
             mean_shift=self.mean_shift_config(),
@@ -128,6 +165,12 @@ class TracingConfig:
             stitch=self.stitch_config(),
             smooth=self.smooth_config(),
         )
+
+    def presets_by_region(self) -> dict[str, TracingConfig]:
+        """The configuration in force per region (one entry, this region's, unless "auto")."""
+        if self.region != "auto":
+            return {self.region: self.with_presets()}
+        return {r: self.for_region(r).with_presets() for r in TRACING_REGIONS}
 
 
 #: Pixel footprint (mm per pixel at the hair) up to which the paper's step sizes apply unchanged;
@@ -249,15 +292,17 @@ def trace_gaussians(
         mesh: head mesh for the inside-mesh filter (skipped if None and no ``query``).
         cfg: stage II configuration.
         query: a prebuilt ``MeshQuery`` of ``mesh``.
-        on_step: called after each step with its name, seconds and a short summary (the six
-            :data:`TRACE_STEPS`; a skipped reorient is reported as skipped).
+        on_step: called after each step with its name, seconds and a short summary (the
+            :data:`TRACE_STEPS`; a skipped reorient or regions step is reported as skipped).
         evidence: orientation maps and cameras for step II.0 (skipped when None, when
             ``cfg.reorient.enabled`` is False, or at footprints of at most
             ``cfg.reorient.min_footprint_mm``).
     """
     cfg = cfg or TracingConfig()
-    tcfg = cfg.trace_config()
-    if query is None and mesh is not None and cfg.filter.remove_inside_mesh:
+    auto = cfg.region == "auto"
+    if auto:
+        require_region_labels(mesh)
+    if query is None and mesh is not None and (cfg.filter.remove_inside_mesh or auto):
         from strandcap.geometry import MeshQuery
 
         query = MeshQuery(mesh)
@@ -285,15 +330,64 @@ def trace_gaussians(
     else:  # reported all the same, so that progress counts the same steps in every run
         why = "off (tracing.reorient.enabled=false)" if not cfg.reorient.enabled else "no orientation maps"
         done("reorient", f"skipped: {why}" if len(kept) else "skipped: no Gaussians kept")
-    pts = split_needles(kept, cfg.filter, axes)
-    done("split", f"{len(pts)} points")
-    pts = mean_shift(pts, cfg.mean_shift_config())
-    done("mean-shift", f"{len(pts)} points consolidated")
-    s = trace(pts, tcfg)
-    done("trace", f"{s.n_strands} strands")
-    s = stitch(s, cfg.stitch_config())
-    done("stitch", f"{s.n_strands} strands")
+    s = _trace_kept(kept, axes, cfg, done)
+    if auto:
+        s, summary = _retrace_by_region(kept, axes, s, cfg, mesh, query)
+        done("regions", summary)
+    else:
+        done("regions", f"skipped: one region ({cfg.region})")
     return s
+
+
+def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None) -> Strands:
+    """Split -> mean-shift -> trace -> stitch of filtered Gaussians (``axes``: ``(N, 3)`` or
+    None), each step reported to ``done(name, summary)`` when given."""
+    report = done or (lambda name, summary: None)
+    pts = split_needles(kept, cfg.filter, axes)
+    report("split", f"{len(pts)} points")
+    pts = mean_shift(pts, cfg.mean_shift_config())
+    report("mean-shift", f"{len(pts)} points consolidated")
+    s = trace(pts, cfg.trace_config())
+    report("trace", f"{s.n_strands} strands")
+    s = stitch(s, cfg.stitch_config())
+    report("stitch", f"{s.n_strands} strands")
+    return s
+
+
+def _retrace_by_region(kept: GaussianSet, axes, s: Strands, cfg: TracingConfig, mesh, query):
+    """``region="auto"``: ``s`` was traced with the fallback region's preset. Each strand takes
+    its region from the mesh labels, each Gaussian the region of its nearest strand, and the
+    Gaussians of every region whose steps differ from the fallback's are traced again with
+    that region's (regions that trace alike are traced together). Returns the strands, each
+    with its region code (``Strands.region``), and a summary."""
+    codes = strand_region_codes(s, mesh, query)
+    fallback = cfg._steps_in_force(FALLBACK_REGION)
+    groups: dict[str, list[str]] = {}
+    for code in np.unique(codes):
+        groups.setdefault(cfg._steps_in_force(HAIR_REGIONS[code]), []).append(HAIR_REGIONS[code])
+    present = ", ".join(
+        f"{HAIR_REGIONS[c]} {n}" for c, n in zip(*np.unique(codes, return_counts=True), strict=True)
+    )
+    keep = np.isin(codes, [region_code(r) for r in groups.get(fallback, [])])
+    parts = [s[keep].replace(region=codes[keep])]
+    retraced = []
+    if any(k != fallback for k in groups):
+        g_codes = gaussian_region_codes(kept.means, s, codes)
+        for steps, regions in groups.items():
+            pick = np.isin(g_codes, [region_code(r) for r in regions])
+            if steps == fallback or not pick.any():
+                continue
+            sub_axes = None if axes is None else axes[pick]
+            part = _trace_kept(kept.subset(pick), sub_axes, cfg.for_region(regions[0]))
+            if len(regions) == 1:
+                part_codes = np.full(part.n_strands, region_code(regions[0]), np.int8)
+            else:
+                part_codes = strand_region_codes(part, mesh, query)
+            parts.append(part.replace(region=part_codes))
+            retraced.append(f"{'/'.join(regions)} ({int(pick.sum())} Gaussians -> {part.n_strands} strands)")
+    out = Strands.concatenate(parts)
+    again = f"traced again with their presets: {', '.join(retraced)}" if retraced else "none traced again"
+    return out, f"first pass {present} strands; {again}"
 
 
 def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback | None = None) -> Strands:
@@ -302,12 +396,18 @@ def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback
     It runs after grounding so that the segment grounding adds to reach the skin is smoothed
     with the rest of the strand; the ends stay in place, so the roots stay on the skin with
     their root_face / root_bary / root_uv. (On the eyebrow demo, smoothing before grounding gave
-    F1 / SC 0.935 / 0.829 at 0.5 mm, after it 0.958 / 0.836.)"""
+    F1 / SC 0.935 / 0.829 at 0.5 mm, after it 0.958 / 0.836.) With ``region="auto"`` each
+    strand takes its region's smoothing (``s.region``, set by stage III or the regions step)."""
     t = time.perf_counter()
     sm = cfg.smooth_config()
-    out = smooth_strands(s, sm, cfg.trace_config().step_mm)
-    if sm.sigma_mm > 0:
-        summary = f"sigma {sm.sigma_mm:.2f} mm along {out.n_strands} strands"
+    if cfg.region == "auto":
+        out, sigmas = _smooth_by_region(s, cfg)
+    else:
+        out, sigmas = smooth_strands(s, sm, cfg.trace_config().step_mm), {cfg.region: sm.sigma_mm}
+    if any(v > 0 for v in sigmas.values()):
+        per = ", ".join(f"{r} {v:.2f}" for r, v in sigmas.items())
+        per = per if len(sigmas) > 1 else f"{next(iter(sigmas.values())):.2f}"
+        summary = f"sigma {per} mm along {out.n_strands} strands"
     else:
         summary = "skipped: off (tracing.smooth.sigma_mm=0)"
     seconds = time.perf_counter() - t
@@ -315,3 +415,26 @@ def smooth_after_grounding(s: Strands, cfg: TracingConfig, on_step: StepCallback
     if on_step is not None:
         on_step("smooth", seconds, summary)
     return out
+
+
+def _smooth_by_region(s: Strands, cfg: TracingConfig) -> tuple[Strands, dict[str, float]]:
+    """Each strand smoothed with its region's smoothing and step (``s.region``; the fallback
+    region's where unknown), in its place; and the sigma (mm) used per region present."""
+    codes = np.where(s.region > 0, s.region, region_code(FALLBACK_REGION))
+    order, parts = [], []
+    settings: dict[str, tuple] = {}
+    for code in np.unique(codes):
+        c = cfg.for_region(HAIR_REGIONS[code])
+        sm, step = c.smooth_config(), c.trace_config().step_mm
+        settings.setdefault(repr((sm, step)), (sm, step, []))[2].append(int(code))
+    for sm, step, group in settings.values():
+        idx = np.flatnonzero(np.isin(codes, group))
+        order.append(idx)
+        parts.append(smooth_strands(s[idx], sm, step))
+    sigmas = {}
+    for c in np.unique(codes):
+        sigmas[HAIR_REGIONS[c]] = cfg.for_region(HAIR_REGIONS[c]).smooth_config().sigma_mm
+    if len(parts) == 1:
+        return parts[0], sigmas
+    joined = Strands.concatenate(parts)
+    return joined[np.argsort(np.concatenate(order), kind="stable")], sigmas

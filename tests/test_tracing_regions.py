@@ -1,0 +1,118 @@
+"""Stage II with region="auto": every region of a labelled mesh traced with its own preset."""
+
+import numpy as np
+import pytest
+
+from strandcap.core import HeadMesh, Strands, region_code
+from strandcap.geometry import MeshQuery
+from strandcap.geometry.hair_regions import face_hair_codes, hair_region_of_label
+from strandcap.stages.grounding import GroundingConfig, ground
+from strandcap.stages.tracing import TracingConfig, smooth_after_grounding, trace_gaussians
+from strandcap.stages.tracing.regions import (
+    gaussian_region_codes,
+    gaussian_region_codes_reference,
+    strand_region_codes,
+    strand_region_codes_reference,
+)
+from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands
+
+CLEAN = StageILikeConfig(
+    position_noise_mm=0.0,
+    direction_noise_deg=0.0,
+    missing_fraction=0.0,
+    duplicate_fraction=0.0,
+    subsurface_fraction=0.0,
+    floater_fraction=0.0,
+)
+
+
+def labelled_plane(labels=("eyebrow_l", "chin")) -> HeadMesh:
+    """The plane z = 0 over x, y in [-10, 10] mm, normals +z: faces with x < 0 labelled
+    ``labels[0]``, the others ``labels[1]``."""
+    xs = np.linspace(-10.0, 10.0, 21)
+    vx, vy = np.meshgrid(xs, xs, indexing="ij")
+    verts = np.stack([vx.ravel(), vy.ravel(), np.zeros(vx.size)], 1)
+    faces, regions = [], []
+    for i in range(20):
+        for j in range(20):
+            a, b, c, d = i * 21 + j, (i + 1) * 21 + j, (i + 1) * 21 + j + 1, i * 21 + j + 1
+            faces += [[a, b, c], [a, c, d]]
+            regions += [0 if xs[i] < 0 else 1] * 2
+    return HeadMesh(verts, np.array(faces), face_regions=np.array(regions), region_names=labels)
+
+
+def hairs(x0: float, n: int = 3) -> Strands:
+    """``n`` straight hairs 0.3 mm above the plane along y (y -4 .. 4 mm), 1 mm apart from x0."""
+    y = np.linspace(-4.0, 4.0, 41)
+    return Strands.from_list(
+        [np.stack([np.full_like(y, x0 + k), y, np.full_like(y, 0.3)], 1) for k in range(n)]
+    )
+
+
+def test_labels_name_hair_regions_after_their_side():
+    assert hair_region_of_label("lashstrip_upper_l") == "eyelash"
+    assert hair_region_of_label("Eye_L") is None
+    mesh = labelled_plane(("skin", "mustache"))
+    codes = face_hair_codes(mesh)
+    assert set(codes[:20].tolist()) == {0} and set(codes[-2:].tolist()) == {region_code("mustache")}
+
+
+def test_strand_and_gaussian_regions_match_their_references():
+    mesh = labelled_plane()
+    q = MeshQuery(mesh)
+    rng = np.random.default_rng(3)
+    walks = [np.cumsum(rng.normal(0, 0.6, (12, 3)), 0) + rng.uniform(-9, 9, 3) for _ in range(30)]
+    s = Strands.from_list(walks)
+    codes = strand_region_codes(s, mesh, q)
+    assert np.array_equal(codes, strand_region_codes_reference(s, mesh, q))
+    assert set(codes.tolist()) <= {region_code("eyebrow"), region_code("beard")}
+    pts = rng.uniform(-10, 10, (400, 3))
+    assert np.array_equal(
+        gaussian_region_codes(pts, s, codes, 0.8), gaussian_region_codes_reference(pts, s, codes, 0.8)
+    )
+
+
+def test_auto_traces_each_region_with_its_preset():
+    mesh = labelled_plane()
+    q = MeshQuery(mesh)
+    brow, beard = hairs(-7.0), hairs(4.0)
+    g = gaussians_from_strands(Strands.concatenate([brow, beard]), None, CLEAN, seed=0)
+    seen = []
+    s = trace_gaussians(g, mesh, TracingConfig(region="auto"), q, lambda n, sec, what: seen.append((n, what)))
+    assert seen[-1][0] == "regions" and "eyebrow" in seen[-1][1]
+    on_left = s.roots[:, 0] < 0
+    assert s.n_strands == 6 and on_left.sum() == 3
+    assert np.all(s.region[on_left] == region_code("eyebrow"))
+    assert np.all(s.region[~on_left] == region_code("beard"))
+    # the brow's strands are what its own preset traces from its Gaussians
+    left = g.subset(g.means[:, 0] < 0)
+    alone = trace_gaussians(left, mesh, TracingConfig(region="eyebrow"), q)
+    mine = s[on_left]
+    key = np.lexsort((alone.roots[:, 1], alone.roots[:, 0]))
+    key_mine = np.lexsort((mine.roots[:, 1], mine.roots[:, 0]))
+    assert alone[key].allclose(mine[key_mine].replace(region=np.zeros(3, np.int8)))
+    # stage III grounds each with its region's rule, and smoothing keeps each region's setting
+    out = ground(s, mesh, (0.0, -1.0, 0.0), GroundingConfig(region="auto"), q)
+    assert sorted(out.region_names) == ["beard"] * 3 + ["eyebrow"] * 3
+    smoothed = smooth_after_grounding(out, TracingConfig(region="auto"))
+    assert smoothed.n_strands == out.n_strands and np.array_equal(smoothed.region, out.region)
+
+
+def test_auto_on_one_region_traces_once_and_needs_labels():
+    mesh = labelled_plane()
+    g = gaussians_from_strands(hairs(4.0), None, CLEAN, seed=0)
+    seen = []
+    s = trace_gaussians(g, mesh, TracingConfig(region="auto"), None, lambda n, sec, what: seen.append(what))
+    assert seen[-1].endswith("none traced again") and np.all(s.region == region_code("beard"))
+    assert s.allclose(trace_gaussians(g, mesh, TracingConfig(region="beard")).replace(region=s.region))
+    bare = HeadMesh(mesh.vertices, mesh.faces)
+    with pytest.raises(ValueError, match="region labels"):
+        trace_gaussians(g, bare, TracingConfig(region="auto"))
+
+
+def test_auto_config_checks_and_records_every_region():
+    cfg = TracingConfig(region="auto")
+    assert cfg.with_presets() is cfg and cfg.problems() == []
+    by_region = cfg.presets_by_region()
+    assert by_region["eyelash"].trace.step_mm == 0.1 and by_region["beard"].trace.step_mm == 0.3
+    assert cfg.trace_config() == by_region["beard"].trace  # the fallback region's
