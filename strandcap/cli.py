@@ -495,7 +495,8 @@ def reconstruct(
     ] = None,
 ):
     """Stages 0 -> I -> II -> III into OUT: strands.usdc/.hair/.npz, gaussians.ply, summary.json.
-    Rerunning the same command skips finished stages and resumes stage I from its checkpoint."""
+    Rerunning the same command skips finished stages and resumes stage I from its checkpoint.
+    With --region all, each region into OUT/REGION, and all their strands in one groom in OUT."""
 
     def run():
         from strandcap.io import CaptureOptions, load_capture
@@ -503,7 +504,8 @@ def reconstruct(
 
         regions = [region]
         if region == "all":
-            regions = list(load_capture(capture, CaptureOptions(unit_mm=unit_mm)).regions)
+            cap = load_capture(capture, CaptureOptions(unit_mm=unit_mm))
+            regions = list(cap.regions)
             if not regions:
                 raise StrandcapError(f"{capture}: has no mattes for any hair region")
         for r in regions:
@@ -518,6 +520,15 @@ def reconstruct(
                 close()
             typer.echo(f"{r}: reconstructed into {target}")
             _print_summary(summary, target)
+        if len(regions) > 1:
+            from strandcap.pipeline import GROOM_FILES, combine_regions
+
+            record = combine_regions(out, regions, cap.mesh)
+            each = ", ".join(f"{r} {n}" for r, n in record["regions"].items())
+            typer.echo(
+                f"all regions: {record['strands']} strands ({each}) in "
+                + ", ".join(str(out / n) for n in GROOM_FILES)
+            )
 
     _guard(run)
 

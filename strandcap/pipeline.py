@@ -403,3 +403,28 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     finally:
         logging.getLogger("strandcap").removeHandler(handler)
         handler.close()
+
+
+#: the groom files :func:`combine_regions` writes (and every region's run holds)
+GROOM_FILES = ("strands.npz", "strands.usdc", "strands.hair")
+
+
+def combine_regions(out, regions, mesh) -> dict:
+    """One groom of a capture's regions: the strands of ``OUT/REGION/strands.npz`` for each of
+    ``regions`` (each strand keeps its region, roots and UVs) written together as
+    ``OUT/strands.npz``, ``.usdc`` (with ``mesh``) and ``.hair``, and ``OUT/regions.json``
+    (strands per region). What a full-face capture delivers to a groomer: one file to load."""
+    from strandcap.core import Strands
+    from strandcap.io import read_strands, write_strands
+    from strandcap.io.atomic import write_text_atomic
+
+    out = Path(out)
+    parts = {r: read_strands(out / r / "strands.npz") for r in regions}
+    s = Strands.concatenate(list(parts.values()))
+    write_strands(s, out / "strands.npz")
+    write_strands(s, out / "strands.usdc", mesh=mesh)
+    write_strands(s, out / "strands.hair")
+    record = {"regions": {r: p.n_strands for r, p in parts.items()}, "strands": s.n_strands}
+    write_text_atomic(out / "regions.json", json.dumps(record, indent=1))
+    log.info("combined %s into %s: %d strands", ", ".join(regions), out, s.n_strands)
+    return record

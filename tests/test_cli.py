@@ -320,6 +320,31 @@ def test_reconstruct_runs_every_stage_and_a_rerun_skips_them(tmp_path):
     assert not (tmp_path / "run2").exists()
 
 
+def test_reconstruct_all_regions_delivers_one_groom_of_them(tmp_path):
+    import json
+    import shutil
+
+    cap = tmp_path / "cap"
+    write_native_capture(cap, n_views=4, size=(96, 72), hair=True)
+    shutil.copytree(cap / "mattes" / "eyebrow", cap / "mattes" / "mustache")  # a second region
+    meta = json.loads((cap / "capture.json").read_text())
+    meta["regions"] = ["eyebrow", "mustache"]
+    (cap / "capture.json").write_text(json.dumps(meta))
+    out = tmp_path / "run"
+    r = run("reconstruct", cap, "--region", "all", "--out", out, "--iterations", "20")
+    assert r.returncode == 0, r.stderr
+    assert "all regions:" in r.stdout
+    record = json.loads((out / "regions.json").read_text())
+    each = {reg: read_strands(out / reg / "strands.npz") for reg in ("eyebrow", "mustache")}
+    assert (
+        record["regions"] == {reg: s.n_strands for reg, s in each.items()}
+        and min(record["regions"].values()) > 0
+    )
+    groom = read_strands(out / "strands.usdc")
+    assert groom.n_strands == record["strands"] == sum(record["regions"].values())
+    assert sorted(set(groom.region_names)) == ["eyebrow", "mustache"] and groom.grounded.mean() > 0.9
+
+
 @pytest.mark.parametrize(
     ("setting", "message"),
     [
