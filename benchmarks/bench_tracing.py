@@ -265,6 +265,7 @@ def face_rows(skin, q):
         t = time.perf_counter()
         s, _ = pipeline(together, skin, q, "auto", tracing=tracing, grounding=GroundingConfig(region="auto"))
         arms.append((label, s, time.perf_counter() - t))
+    face_picture(arms[1][1], grooms, skin, q)
     for label, s, sec in arms:
         texts, record = [], {}
         for name, gt in grooms:
@@ -281,6 +282,56 @@ def face_rows(skin, q):
             }
         )
     return rows
+
+
+#: per-region colours of the full face's pictures (HAIR_REGIONS order: unknown, eyelash, eyebrow,
+#: mustache, stubble, beard)
+REGION_COLOURS = np.array(
+    [
+        [0.5, 0.5, 0.5],
+        [0.1, 0.35, 0.9],
+        [0.9, 0.45, 0.05],
+        [0.6, 0.1, 0.7],
+        [0.2, 0.6, 0.2],
+        [0.45, 0.25, 0.1],
+    ]
+)
+
+
+def face_picture(s, grooms, skin, q, name="full_face_auto.png"):
+    """The left eye's lashes and brow and the beard: the ground truth (left) and the strands of
+    the ``region="auto"`` run (right), coloured by region."""
+    import cv2
+
+    from strandcap.core import Cameras
+    from strandcap.core.cameras import look_at
+    from strandcap.io.images import write_image
+    from strandcap.render.preview import render_preview
+
+    gt = Strands.concatenate([g for _, g in grooms])
+    lash = grooms[0][1]
+    left = lash.roots[:, 0] > 0 if (lash.roots[:, 0] > 0).any() else np.ones(lash.n_strands, bool)
+    target = lash.roots[left].mean(0) + np.array([0.0, 8.0, 0.0])
+    w = h = 560
+    K = np.array([[2.0 * w, 0, w / 2], [0, 2.0 * w, h / 2], [0, 0, 1.0]])
+    tiles = []
+    for strands, title in ((gt, "ground truth"), (s, "one trace, region auto")):
+        for eye, aim, f in (
+            (target + [25.0, 5.0, 110.0], target, 2.0),
+            ((0.0, -60.0, 380.0), (0.0, -10.0, 60.0), 1.2),
+        ):
+            k = K.copy()
+            k[0, 0] = k[1, 1] = f * w
+            cams = Cameras(look_at(eye, aim)[None], k[None], [w], [h])
+            img = render_preview(
+                cams, 0, skin, strands, strand_colors=REGION_COLOURS[strands.region], query=q
+            )
+            img = np.ascontiguousarray((img * 255).astype(np.uint8))
+            cv2.putText(img, title, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 1, cv2.LINE_AA)
+            tiles.append(img)
+    grid = np.vstack([np.hstack(tiles[0::2]), np.hstack(tiles[1::2])])
+    DOCS.mkdir(parents=True, exist_ok=True)
+    write_image(DOCS / name, grid.astype(np.float32) / 255.0)
 
 
 #: the default groom generator, hairs that slide along the skin, and sliding with hair-hair contact
