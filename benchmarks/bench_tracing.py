@@ -71,7 +71,7 @@ from strandcap.stages.tracing import (  # noqa: E402
     smooth_after_grounding,
     trace_gaussians,
 )
-from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands  # noqa: E402
+from strandcap.synth.gaussians import NOISE_FREE, StageILikeConfig, gaussians_from_strands  # noqa: E402
 from strandcap.synth.grooms import STYLES, make_groom  # noqa: E402
 from strandcap.synth.head import load_head  # noqa: E402
 
@@ -88,15 +88,6 @@ GRAVITY = (0.0, -1.0, 0.0)
 OPACITY_SEEDS = 8
 #: faint, badly oriented Gaussians per true needle in the ablations' "+ unreliable" arms
 UNRELIABLE_FRACTION = 0.5
-#: the ceiling rows' input: needles exactly on the hairs, nothing missing, no outliers
-NOISE_FREE = StageILikeConfig(
-    position_noise_mm=0.0,
-    direction_noise_deg=0.0,
-    missing_fraction=0.0,
-    duplicate_fraction=0.0,
-    subsurface_fraction=0.0,
-    floater_fraction=0.0,
-)
 #: the calibrated rows' input: the default defects, with the missing stretches and axis noise of
 #: strandcap's stage I on the eyebrow demo at 1024 px (0.054 mm pixels, the paper's ~0.06 mm).
 #: Measured there on two grooms (support bound, bench_stage1_noise): 0.4-0.5% of the hair length

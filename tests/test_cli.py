@@ -154,17 +154,24 @@ def eyebrow_gaussians(tmp_path_factory):
     return d
 
 
+def traced(d, region: str, name: str):
+    """``strandcap trace`` of the fixture's Gaussians into ``d / name``: (strands, run record)."""
+    import json
+
+    out = d / name
+    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", region, "--out", out)
+    assert r.returncode == 0, r.stderr
+    return read_strands(out), json.loads((d / f"{name}.json").read_text())
+
+
 def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussians):
     import json
 
     d = eyebrow_gaussians
     out = d / "strands.usdc"
-    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
-    assert r.returncode == 0, r.stderr
-    s = read_strands(out)
+    s, rec = traced(d, "eyebrow", out.name)
     assert s.n_strands > 50 and s.grounded.mean() > 0.9
     assert set(s.region_names) == {"eyebrow"}
-    rec = json.loads((d / "strands.usdc.json").read_text())
     # without orientation maps step II.0 is reported as skipped, so every run has the same steps
     from strandcap.stages.tracing import TRACE_STEPS
 
@@ -208,15 +215,8 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
 
 
 def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
-    import json
-
-    d = eyebrow_gaussians
-    out = d / "auto.npz"
-    r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "auto", "--out", out)
-    assert r.returncode == 0, r.stderr
-    s = read_strands(out)
+    s, rec = traced(eyebrow_gaussians, "auto", "auto.npz")
     assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9
-    rec = json.loads((d / "auto.npz.json").read_text())
     preset = rec["trace_preset"]
     assert preset["eyelash"]["step_mm"] == 0.1 and preset["eyebrow"]["radius_mm"] == 0.2
     assert rec["tracing"]["region"] == "auto" and rec["tracing"]["trace"] is None  # each region's preset

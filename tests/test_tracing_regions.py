@@ -14,16 +14,7 @@ from strandcap.stages.tracing.regions import (
     strand_region_codes,
     strand_region_codes_reference,
 )
-from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands
-
-CLEAN = StageILikeConfig(
-    position_noise_mm=0.0,
-    direction_noise_deg=0.0,
-    missing_fraction=0.0,
-    duplicate_fraction=0.0,
-    subsurface_fraction=0.0,
-    floater_fraction=0.0,
-)
+from strandcap.synth.gaussians import NOISE_FREE, gaussians_from_strands
 
 
 def labelled_plane(labels=("eyebrow_l", "chin")) -> HeadMesh:
@@ -76,7 +67,7 @@ def test_auto_traces_each_region_with_its_preset():
     mesh = labelled_plane()
     q = MeshQuery(mesh)
     brow, beard = hairs(-7.0), hairs(4.0)
-    g = gaussians_from_strands(Strands.concatenate([brow, beard]), None, CLEAN, seed=0)
+    g = gaussians_from_strands(Strands.concatenate([brow, beard]), None, NOISE_FREE, seed=0)
     seen = []
     s = trace_gaussians(g, mesh, TracingConfig(region="auto"), q, lambda n, sec, what: seen.append((n, what)))
     assert seen[-1][0] == "regions" and "eyebrow" in seen[-1][1]
@@ -100,7 +91,7 @@ def test_auto_traces_each_region_with_its_preset():
 
 def test_auto_on_one_region_traces_once_and_needs_labels():
     mesh = labelled_plane()
-    g = gaussians_from_strands(hairs(4.0), None, CLEAN, seed=0)
+    g = gaussians_from_strands(hairs(4.0), None, NOISE_FREE, seed=0)
     seen = []
     s = trace_gaussians(g, mesh, TracingConfig(region="auto"), None, lambda n, sec, what: seen.append(what))
     assert seen[-1].endswith("none traced again") and np.all(s.region == region_code("beard"))

@@ -72,6 +72,18 @@ class StageILikeConfig:
     opacity_reliability: float = 0.0
 
 
+#: needles exactly on the hairs: no position or axis noise, nothing missing, no duplicates,
+#: sub-surface Gaussians or floaters (what stages II+III lose on a groom's geometry alone)
+NOISE_FREE = StageILikeConfig(
+    position_noise_mm=0.0,
+    direction_noise_deg=0.0,
+    missing_fraction=0.0,
+    duplicate_fraction=0.0,
+    subsurface_fraction=0.0,
+    floater_fraction=0.0,
+)
+
+
 def gaussians_from_strands(
     strands: Strands, mesh: HeadMesh | None = None, config: StageILikeConfig | None = None, seed: int = 0
 ) -> GaussianSet:
