@@ -5,15 +5,15 @@ import pytest
 
 from strandcap.core import HeadMesh, Strands, region_code
 from strandcap.geometry import MeshQuery
-from strandcap.geometry.hair_regions import face_hair_codes, hair_region_of_label
-from strandcap.stages.grounding import GroundingConfig, ground
-from strandcap.stages.tracing import TracingConfig, smooth_after_grounding, trace_gaussians
-from strandcap.stages.tracing.regions import (
-    gaussian_region_codes,
-    gaussian_region_codes_reference,
+from strandcap.geometry.hair_regions import (
+    face_hair_codes,
+    hair_region_of_label,
     strand_region_codes,
     strand_region_codes_reference,
 )
+from strandcap.stages.grounding import GroundingConfig, ground
+from strandcap.stages.tracing import TracingConfig, smooth_after_grounding, trace_gaussians
+from strandcap.stages.tracing.regions import gaussian_region_codes, gaussian_region_codes_reference
 from strandcap.synth.gaussians import NOISE_FREE, gaussians_from_strands
 
 

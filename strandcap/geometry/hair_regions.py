@@ -5,14 +5,20 @@ region it stands for (eyelash, eyebrow, mustache, stubble, beard) comes from
 :data:`LABEL_ALIASES` after any side suffix. Labels that stand for no hair region (``"skin"``,
 ``"eye_l"``) and unlabelled faces have none. Stage II traces each region with its preset
 (``TracingConfig(region="auto")``) and stage III grounds each with its rule
-(``GroundingConfig(region="auto")``).
+(``GroundingConfig(region="auto")``); both take a strand's region from
+:func:`strand_region_codes`: the region its points lie nearest to, weighted toward the points on
+the skin (a lash's tip curls up toward the brow's faces while its root sits on the lid), and for
+a strand over unlabelled skin the nearest labelled region within ``LABEL_REACH_MM`` (hair grows
+past its label). :func:`strand_region_codes_reference` is the plain version the tests compare
+with.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from strandcap.core import HeadMesh, region_code
+from strandcap.core import HAIR_REGIONS, HeadMesh, Strands, region_code
+from strandcap.geometry.mesh_query import MeshQuery
 
 #: Mesh label names (lower case, before any ``_l``/``_r``/``.L`` suffix) that mean a hair region.
 LABEL_ALIASES = {
@@ -38,6 +44,17 @@ LABEL_ALIASES = {
     "cheeks": "beard",
     "neck": "beard",
 }
+
+#: the region of strands and Gaussians that no labelled face tells (as stage III's unlabelled
+#: places: the beard's rule is the most general prior)
+FALLBACK_REGION = "beard"
+#: a strand point's vote for its nearest face's region weighs exp(-distance / VOTE_MM): the
+#: points on the skin decide, the tip of a hair standing off it hardly counts (mm)
+VOTE_MM = 1.0
+#: a strand whose points all lie nearest unlabelled or hairless faces votes with the nearest
+#: faces whose label names a region, up to this far, mm: brows and beards reach past their
+#: labels, a lash tip stands over the eye. Farther, it takes the fallback region.
+LABEL_REACH_MM = 5.0
 
 _SIDE_SUFFIXES = ("_l", "_r", ".l", ".r", "_left", "_right", "-l", "-r")
 
@@ -67,3 +84,78 @@ def face_hair_codes(mesh: HeadMesh) -> np.ndarray:
     )
     labels = mesh.face_regions.astype(np.int64)
     return codes[np.where((labels >= 0) & (labels < len(mesh.region_names)), labels, len(mesh.region_names))]
+
+
+def require_region_labels(mesh: HeadMesh | None) -> None:
+    """ValueError, one sentence, unless ``mesh`` carries named face labels."""
+    if mesh is None or not has_region_labels(mesh):
+        raise ValueError("region 'auto' needs a head mesh with region labels; give the region instead")
+
+
+def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
+    """``(S,)`` int8 hair region code per strand (an index into ``HAIR_REGIONS``): the region
+    whose faces its points lie nearest to, each point's vote weighted by exp(-d / ``VOTE_MM``)
+    with d its distance from the mesh, counting points nearest a face whose label names a
+    region (ties: the earlier region in ``HAIR_REGIONS``). A strand with no such point votes
+    with the faces whose label names a region nearest its points, within ``LABEL_REACH_MM``;
+    the fallback region where none is.
+
+    Args:
+        s: traced strands, mm.
+        mesh: head mesh with face labels (ValueError without).
+        query: a ``MeshQuery`` of ``mesh``.
+    """
+    require_region_labels(mesh)
+    if s.n_strands == 0:
+        return np.zeros(0, np.int8)
+    face_codes = face_hair_codes(mesh)
+    hit = query.closest(s.points)
+    votes = _votes(face_codes[hit.faces], hit.distance, s, np.ones(s.n_points, bool))
+    unlabelled = votes.max(1) == 0
+    if unlabelled.any() and (face_codes > 0).any():
+        # those strands' points against the faces that name a region
+        hair = np.flatnonzero(face_codes > 0)
+        sub = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[hair]))
+        pts = np.isin(np.repeat(np.arange(s.n_strands), s.counts), np.flatnonzero(unlabelled))
+        near = sub.closest(s.points[pts])
+        codes = np.zeros(s.n_points, np.int64)
+        dist = np.full(s.n_points, np.inf)
+        codes[pts] = face_codes[hair[near.faces]]
+        dist[pts] = near.distance
+        votes[unlabelled] = _votes(codes, dist, s, dist <= LABEL_REACH_MM)[unlabelled]
+    won = np.argmax(votes, 1).astype(np.int8)
+    won[votes.max(1) == 0] = region_code(FALLBACK_REGION)
+    return won
+
+
+def _votes(codes, distance, s: Strands, counted) -> np.ndarray:
+    """``(S, len(HAIR_REGIONS))`` summed votes: each point with ``counted`` votes for its
+    ``codes`` with weight exp(-distance / VOTE_MM); code 0 (no region) casts none."""
+    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    n_codes = len(HAIR_REGIONS)
+    weight = np.where(counted, np.exp(-np.asarray(distance, np.float64) / VOTE_MM), 0.0)
+    votes = np.bincount(sid * n_codes + codes, weights=weight, minlength=s.n_strands * n_codes)
+    votes = votes.reshape(-1, n_codes)
+    votes[:, 0] = 0.0
+    return votes
+
+
+def strand_region_codes_reference(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
+    """Plain per-strand version of :func:`strand_region_codes` (tests)."""
+    require_region_labels(mesh)
+    face_codes = face_hair_codes(mesh)
+    hair = np.flatnonzero(face_codes > 0)
+    sub = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[hair])) if len(hair) else None
+    out = np.zeros(s.n_strands, np.int8)
+    for i in range(s.n_strands):
+        hit = query.closest(s.strand(i))
+        codes, dist = face_codes[hit.faces], np.asarray(hit.distance, np.float64)
+        if not np.any(codes > 0) and sub is not None:
+            near = sub.closest(s.strand(i))
+            codes, dist = face_codes[hair[near.faces]], np.asarray(near.distance, np.float64)
+            codes = np.where(dist <= LABEL_REACH_MM, codes, 0)
+        weight = np.exp(-dist / VOTE_MM)
+        count = [float(weight[codes == c].sum()) for c in range(len(HAIR_REGIONS))]
+        best = max(range(1, len(count)), key=lambda c: (count[c], -c))
+        out[i] = best if count[best] > 0 else region_code(FALLBACK_REGION)
+    return out

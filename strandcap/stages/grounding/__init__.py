@@ -3,6 +3,7 @@ mustaches (surface consistency with a gravity-blended reference, voting, complet
 eyelashes (proximity, then voting and completion) and eyebrows (mirrored frontal projection with
 the quadrant rule). :func:`ground` dispatches by region."""
 
+from strandcap.geometry.hair_regions import hair_region_of_label
 from strandcap.stages.grounding.beard import BeardGroundingConfig, beard_root_ends, ground_beard
 from strandcap.stages.grounding.common import (
     CompletionConfig,
@@ -23,7 +24,6 @@ from strandcap.stages.grounding.regions import (
     GROUNDING_REGIONS,
     GroundingConfig,
     ground,
-    hair_region_of_label,
     strand_regions,
 )
 

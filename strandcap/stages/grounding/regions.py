@@ -1,8 +1,9 @@
 """One entry point for stage III: each strand goes to its region's rule (paper section 3.3).
 
 The region is either given (``GroundingConfig.region``) or, with ``region="auto"``, the one a
-strand carries (``Strands.region``, which stage II's ``region="auto"`` sets), else read from the
-mesh's face labels at the closest point of the strand's nearer end. Beards, mustaches
+strand carries (``Strands.region``, which stage II's ``region="auto"`` sets), else the region of
+the labelled faces its points lie nearest to, weighted toward the points on the skin
+(``strandcap.geometry.hair_regions.strand_region_codes``). Beards, mustaches
 and stubble use the gravity-blended rule, eyelashes proximity, eyebrows the frontal projection.
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from strandcap.core import HAIR_REGIONS, HeadMesh, Strands
 from strandcap.geometry import MeshQuery
-from strandcap.geometry.hair_regions import hair_region_of_label
+from strandcap.geometry.hair_regions import strand_region_codes
 from strandcap.stages.grounding.beard import BeardGroundingConfig, ground_beard
 from strandcap.stages.grounding.eyebrow import EyebrowGroundingConfig, ground_eyebrow
 from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_eyelash
@@ -50,8 +51,8 @@ class GroundingConfig:
 
     Attributes:
         region: eyelash, eyebrow, mustache, stubble, beard, or "auto" (per strand: the region
-            it carries, else the mesh's face labels at its nearer end; unlabelled places use
-            the beard rule, the most general prior).
+            it carries, else the mesh's face labels nearest its points on the skin; unlabelled
+            places use the beard rule, the most general prior).
         beard: rule for beard, mustache and stubble (its ``region`` field is set per call).
         eyelash: rule for eyelashes.
         eyebrow: rule for eyebrows.
@@ -72,15 +73,9 @@ class GroundingConfig:
 
 
 def strand_regions(s: Strands, mesh: HeadMesh, query: MeshQuery) -> np.ndarray:
-    """Hair region name per strand ``(S,)`` (object array) from the mesh labels, or "beard"."""
-    if mesh.face_regions is None or not mesh.region_names:
-        raise ValueError("region 'auto' needs a head mesh with region labels; give the region instead")
-    n = s.n_strands
-    hit = query.closest(np.concatenate([s.roots, s.tips]))
-    near = np.where(hit.distance[:n] <= hit.distance[n:], hit.faces[:n], hit.faces[n:])
-    labels = mesh.face_regions[near]
-    names = np.array([hair_region_of_label(x) or "beard" for x in mesh.region_names] + ["beard"], object)
-    return names[np.where(labels >= 0, labels, len(mesh.region_names))]
+    """Hair region name per strand ``(S,)`` (object array) from the mesh labels
+    (:func:`strandcap.geometry.hair_regions.strand_region_codes`; "beard" where none tells)."""
+    return np.array(HAIR_REGIONS, object)[strand_region_codes(s, mesh, query)]
 
 
 def ground(

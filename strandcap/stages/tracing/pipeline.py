@@ -19,6 +19,7 @@ import numpy as np
 
 from strandcap.config_checks import value_problems
 from strandcap.core import HAIR_REGIONS, Cameras, GaussianSet, HeadMesh, Strands, region_code
+from strandcap.geometry.hair_regions import FALLBACK_REGION, require_region_labels, strand_region_codes
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
     MEAN_SHIFT_PRESETS,
@@ -28,12 +29,7 @@ from strandcap.stages.tracing.filtering import (
     mean_shift,
     split_needles,
 )
-from strandcap.stages.tracing.regions import (
-    FALLBACK_REGION,
-    gaussian_region_codes,
-    require_region_labels,
-    strand_region_codes,
-)
+from strandcap.stages.tracing.regions import gaussian_region_codes
 from strandcap.stages.tracing.reorient import OrientationEvidence, ReorientConfig, reorient_gaussians
 from strandcap.stages.tracing.smoothing import SMOOTH_PRESETS, SmoothConfig, smooth_strands
 from strandcap.stages.tracing.stitching import STITCH_PRESETS, StitchConfig, stitch
