@@ -22,6 +22,7 @@ import numpy as np
 
 from strandcap.config_checks import require_no_problems, tracing_in_force
 from strandcap.core.errors import StrandcapError
+from strandcap.geometry.hair_regions import has_region_labels
 from strandcap.stages.gaussians import GaussianStageConfig, preset
 from strandcap.stages.grounding import GroundingConfig
 from strandcap.stages.orientation import OrientationConfig
@@ -248,6 +249,8 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
     require_no_problems(cfg.problems())
     out = Path(out)
     cap = load_capture(capture_path, CaptureOptions(unit_mm=unit_mm, regions=(cfg.region,)))
+    if "auto" in (cfg.tracing.region, cfg.grounding.region) and not has_region_labels(cap.mesh):
+        raise StrandcapError(f"{capture_path}: region 'auto' needs a head mesh with region labels")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"

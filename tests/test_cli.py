@@ -351,6 +351,7 @@ def test_reconstruct_all_regions_delivers_one_groom_of_them(tmp_path):
         ("tracing.trace.step_mm=-0.3", "tracing.trace.step_mm must be a finite number of at least 0"),
         ("gaussians.densify.every=0", "gaussians.densify.every must be above 0"),
         ("grounding.beard.vote_fraction=1.5", "grounding.beard.vote_fraction must lie between 0 and 1"),
+        ("tracing.region=auto", "region 'auto' needs a head mesh with region labels"),
     ],
 )
 def test_a_bad_configuration_value_fails_before_any_output(tmp_path, setting, message):
