@@ -419,18 +419,17 @@ def _smooth_by_region(s: Strands, cfg: TracingConfig) -> tuple[Strands, dict[str
     codes = np.where(s.region > 0, s.region, region_code(FALLBACK_REGION))
     order, parts = [], []
     settings: dict[str, tuple] = {}
+    sigmas = {}
     for code in np.unique(codes):
         c = cfg.for_region(HAIR_REGIONS[code])
         sm, step = c.smooth_config(), c.trace_config().step_mm
         settings.setdefault(repr((sm, step)), (sm, step, []))[2].append(int(code))
+        sigmas[HAIR_REGIONS[code]] = sm.sigma_mm
     for sm, step, group in settings.values():
         idx = np.flatnonzero(np.isin(codes, group))
         order.append(idx)
         parts.append(smooth_strands(s[idx], sm, step))
-    sigmas = {}
-    for c in np.unique(codes):
-        sigmas[HAIR_REGIONS[c]] = cfg.for_region(HAIR_REGIONS[c]).smooth_config().sigma_mm
-    if len(parts) == 1:
-        return parts[0], sigmas
+    if len(parts) <= 1:
+        return (parts[0] if parts else s), sigmas
     joined = Strands.concatenate(parts)
     return joined[np.argsort(np.concatenate(order), kind="stable")], sigmas
