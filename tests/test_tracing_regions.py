@@ -107,3 +107,15 @@ def test_auto_config_checks_and_records_every_region():
     by_region = cfg.presets_by_region()
     assert by_region["eyelash"].trace.step_mm == 0.1 and by_region["beard"].trace.step_mm == 0.3
     assert cfg.trace_config() == by_region["beard"].trace  # the fallback region's
+    # a field set for a full face (as --set does it: the fallback's preset, changed) goes onto
+    # each region's own preset, which keeps its other values
+    from dataclasses import replace
+
+    wide = replace(cfg, trace=replace(cfg.trace_config(), cylinder_mm=0.1))
+    lash = wide.for_region("eyelash").trace_config()
+    assert (
+        lash.cylinder_mm == 0.1
+        and lash.step_mm == 0.1
+        and lash.radius_mm == by_region["eyelash"].trace.radius_mm
+    )
+    assert wide.for_region("beard").trace_config() == replace(by_region["beard"].trace, cylinder_mm=0.1)

@@ -74,9 +74,10 @@ class TracingConfig:
     Attributes:
         region: hair region whose tracing preset applies (eyelash: 0.1 mm steps), or "auto":
             each region of a head mesh with region labels traced with its own preset (a
-            full-face capture; ``regions.py``). With "auto" a group set here (not None) applies
-            to every region, and a group's preset read without a region (``trace_config()``,
-            ``--set``) is the fallback region's, the beard's.
+            full-face capture; ``regions.py``). With "auto" a group's preset read without a
+            region (``trace_config()``, ``--set``) is the fallback region's, the beard's, and
+            the fields a group set here changes from it apply to every region's preset
+            (:meth:`for_region`).
         filter: opacity / effective-rank / inside-mesh filtering and needle splitting.
         reorient: directions of the kept Gaussians re-triangulated from the orientation maps
             (strandcap's step II.0, used when the maps are given; ``reorient.py``).
@@ -107,9 +108,29 @@ class TracingConfig:
         return presets[region]
 
     def for_region(self, region: str) -> TracingConfig:
-        """This configuration for one region: the groups set here, the region's presets for the
-        rest (what ``region="auto"`` traces that region's Gaussians with)."""
-        return dataclasses.replace(self, region=region)
+        """This configuration for one region (what ``region="auto"`` traces that region's
+        Gaussians with): the region's presets, with the groups set here. With ``region="auto"``
+        a group set here counts as the fallback region's preset with changes (as ``--set``
+        makes it), and only those changes go onto the region's own preset: a cylinder set for
+        a full face leaves the lashes their 0.1 mm step."""
+        if self.region != "auto":
+            return dataclasses.replace(self, region=region)
+        groups = {}
+        for name, presets in (
+            ("mean_shift", MEAN_SHIFT_PRESETS),
+            ("trace", TRACE_PRESETS),
+            ("stitch", STITCH_PRESETS),
+            ("smooth", SMOOTH_PRESETS),
+        ):
+            value, base = getattr(self, name), presets[FALLBACK_REGION]
+            if value is not None:
+                changed = {
+                    f.name: getattr(value, f.name)
+                    for f in dataclasses.fields(value)
+                    if getattr(value, f.name) != getattr(base, f.name)
+                }
+                groups[name] = dataclasses.replace(presets[region], **changed)
+        return dataclasses.replace(self, region=region, **groups)
 
     def _steps_in_force(self, region: str) -> str:
         """What decides how a region's Gaussians are traced, as text: equal texts trace alike
