@@ -54,7 +54,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
 from strandcap.core import GaussianSet, Strands  # noqa: E402
-from strandcap.eval import THRESHOLDS, evaluate, sc_breakdown  # noqa: E402
+from strandcap.eval import THRESHOLDS, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
@@ -227,8 +227,9 @@ FACE_GROOMS = (("eyelash", None), ("eyebrow", None), ("beard", 5000))
 
 def face_rows(skin, q):
     """Eyelashes, eyebrows and a 5,000-hair beard on one head, their stage-I-like Gaussians in
-    one set. Three arms, F1 / SC / root accuracy per region (a region's strands, by the region
-    stage III gave them, against its ground truth; mustache strands count as the beard's):
+    one set. Three arms, F1 / SC / root accuracy per region (``strandcap.eval.evaluate_by_region``:
+    a region's ground truth against the strands stage III gave its family of regions; beard and
+    mustache score one another):
     each groom's Gaussians traced alone with its region's preset (what the paper does, one
     capture per region); all of them in one run with ``region="auto"``; and all in one run with
     the beard's preset (``region="beard"`` for tracing, grounding per region by the labels: what
@@ -236,16 +237,11 @@ def face_rows(skin, q):
     grooms = [(name, make_groom(name, skin, seed=0, count=n)) for name, n in FACE_GROOMS]
     gauss = [gaussians_from_strands(gt, skin, None, seed=0) for _, gt in grooms]
     together = GaussianSet.concatenate(gauss)
-    hair_of = {name: STYLES[name].hair_type for name, _ in grooms}
-
-    def scores(s, name, gt):
-        regions = np.array(s.region_names, object)
-        want = {"beard": ("beard", "mustache")}.get(hair_of[name], (hair_of[name],))
-        ev = evaluate(s[np.isin(regions, want)], gt, region=hair_of[name])
-        return f"{name} {fmt_scores(ev)}, root {min(x.root_accuracy for x in ev.scores):.3f}", ev
+    gt_all = Strands.concatenate([gt for _, gt in grooms])
 
     rows = []
     t = time.perf_counter()
+    hair_of = {name: STYLES[name].hair_type for name, _ in grooms}
     alone = [pipeline(g, skin, q, hair_of[name])[0] for (name, _), g in zip(grooms, gauss, strict=True)]
     t_alone = time.perf_counter() - t
     arms = [("each region alone (its preset)", Strands.concatenate(alone), t_alone)]
@@ -259,9 +255,8 @@ def face_rows(skin, q):
     face_picture(arms[1][1], grooms, skin, q)
     for label, s, sec in arms:
         texts, record = [], {}
-        for name, gt in grooms:
-            text, ev = scores(s, name, gt)
-            texts.append(text)
+        for name, ev in evaluate_by_region(s, gt_all).items():
+            texts.append(f"{name} {fmt_scores(ev)}, root {min(x.root_accuracy for x in ev.scores):.3f}")
             record[name] = ev.to_dict()
         rows.append(
             {

@@ -881,7 +881,12 @@ def eval_cmd(
     pred: Annotated[Path, typer.Argument(help="Predicted strands (any strand format).")],
     gt: Annotated[Path, typer.Argument(help="Ground-truth strands.")],
     region: Annotated[
-        str, typer.Option(help="Threshold preset: eyebrow, eyelash, mustache, stubble, beard.")
+        str,
+        typer.Option(
+            help="Threshold preset: eyebrow, eyelash, mustache, stubble, beard; or auto: a table "
+            "per region of a full-face groom (the strands' own regions; beard, mustache and "
+            "stubble score one another)."
+        ),
     ] = "beard",
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the scores as JSON here.")] = None,
     explain: Annotated[
@@ -923,12 +928,27 @@ def eval_cmd(
         from strandcap.io import read_strands
         from strandcap.io.atomic import write_text_atomic
 
-        if region not in THRESHOLDS:
-            raise StrandcapError(f"unknown region {region!r}; expected one of {', '.join(THRESHOLDS)}")
+        if region not in THRESHOLDS and region != "auto":
+            raise StrandcapError(
+                f"unknown region {region!r}; expected auto or one of {', '.join(THRESHOLDS)}"
+            )
         if not support_mm > 0:
             raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
+        if region == "auto" and (explain or gaussians is not None):
+            raise StrandcapError("--explain and --gaussians score one region: give it with --region")
         p, g = read_strands(pred), read_strands(gt)
         t = time.perf_counter()
+        if region == "auto":
+            from strandcap.eval import evaluate_by_region
+
+            by_region = evaluate_by_region(p, g)
+            for name, ev in by_region.items():
+                typer.echo(format_table(ev, f"{pred} vs {gt}: {name}"))
+            typer.echo(f"({time.perf_counter() - t:.1f} s)")
+            if json_out:
+                record = {"regions": {name: ev.to_dict() for name, ev in by_region.items()}}
+                write_text_atomic(json_out, json.dumps(record, indent=1))
+            return
         ev = evaluate(p, g, region=region)
         typer.echo(format_table(ev, f"{pred} vs {gt} ({region}, {time.perf_counter() - t:.1f} s)"))
         record = ev.to_dict()

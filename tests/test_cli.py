@@ -222,6 +222,33 @@ def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eye
     assert rec["tracing"]["region"] == "auto" and rec["tracing"]["trace"] is None  # each region's preset
 
 
+def test_eval_region_auto_prints_a_table_per_region(tmp_path):
+    import json
+
+    from strandcap.core import Strands, region_code
+
+    x = np.linspace(0.0, 8.0, 41)
+    polys = [np.stack([x, np.full_like(x, y), np.zeros_like(x)], 1) for y in (0.0, 1.0, 20.0, 21.0)]
+    codes = np.array([region_code("eyelash")] * 2 + [region_code("beard")] * 2, np.int8)
+    write_strands(Strands.from_list(polys, region=codes), tmp_path / "face.npz")
+    r = run(
+        "eval",
+        tmp_path / "face.npz",
+        tmp_path / "face.npz",
+        "--region",
+        "auto",
+        "--json",
+        tmp_path / "e.json",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "face.npz: eyelash" in r.stdout and "face.npz: beard" in r.stdout
+    rec = json.loads((tmp_path / "e.json").read_text())
+    assert sorted(rec["regions"]) == ["beard", "eyelash"]
+    assert all(s["sc"] == pytest.approx(1.0) for s in rec["regions"]["eyelash"]["scores"])
+    r = run("eval", tmp_path / "face.npz", tmp_path / "face.npz", "--region", "auto", "--explain")
+    assert r.returncode == 1 and "give it with --region" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians):
     import json
 

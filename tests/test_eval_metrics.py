@@ -172,3 +172,23 @@ def test_compiled_sample_arrays_match_polyline_reference():
     last[s.offsets[1:] - 1] = True
     np.testing.assert_array_equal(s.seg_a, s.points[~last])
     np.testing.assert_array_equal(s.seg_b, s.points[np.flatnonzero(~last) + 1])
+
+
+def test_a_full_face_scores_each_region_at_its_thresholds_and_beard_family_strands_score_each_other():
+    from strandcap.core import region_code
+    from strandcap.eval import evaluate_by_region
+
+    x = np.linspace(0.0, 8.0, 41)
+    brow = [np.stack([x, np.full_like(x, k), np.zeros_like(x)], 1) for k in range(3)]
+    beard = [np.stack([x, np.full_like(x, 20.0 + k), np.zeros_like(x)], 1) for k in range(3)]
+    codes = np.array([region_code("eyebrow")] * 3 + [region_code("beard")] * 3, np.int8)
+    gt = Strands.from_list(brow + beard, region=codes)
+    # the prediction calls the beard's strands mustache (as a labelled mesh may) and shifts the
+    # brow by 0.15 mm: off at the brow's 0.1 mm threshold, within the beard's 0.5 mm
+    pred_codes = np.where(codes == region_code("beard"), region_code("mustache"), codes).astype(np.int8)
+    shifted = [p + [0.0, 0.15, 0.0] for p in brow] + beard
+    scores = evaluate_by_region(Strands.from_list(shifted, region=pred_codes), gt)
+    assert list(scores) == ["eyebrow", "beard"]
+    assert [s.distance_mm for s in scores["eyebrow"].scores] == [0.1, 0.2, 0.5]
+    assert scores["eyebrow"].scores[0].f1 == 0.0 and scores["eyebrow"].scores[1].f1 == pytest.approx(1.0)
+    assert all(s.f1 == pytest.approx(1.0) and s.sc == pytest.approx(1.0) for s in scores["beard"].scores)

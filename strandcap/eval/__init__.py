@@ -5,6 +5,7 @@ Never imports ``strandcap.stages``: the judge does not depend on the method it j
 """
 
 from strandcap.eval.breakdown import SCBreakdown, format_breakdown, sc_breakdown
+from strandcap.eval.by_region import evaluate_by_region
 from strandcap.eval.metrics import THRESHOLDS, Evaluation, ThresholdScore, evaluate, format_table
 
 __all__ = [
@@ -13,6 +14,7 @@ __all__ = [
     "SCBreakdown",
     "ThresholdScore",
     "evaluate",
+    "evaluate_by_region",
     "format_breakdown",
     "format_table",
     "sc_breakdown",

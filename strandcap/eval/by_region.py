@@ -1,0 +1,49 @@
+"""Scores per hair region of a groom that holds several (a full face), each at its region's
+thresholds (paper Table 2 scores one region at a time).
+
+The ground truth's strands are split by their ``region``; each region's strands are scored
+against the predicted strands of its *family* (eyelash; eyebrow; beard, mustache and stubble),
+since where beard meets mustache the two label the same hair either way: a beard hair rooted on
+the mustache's faces is a mustache strand to a labelled mesh. Strands of unknown region count as
+beard (as stages II and III treat unlabelled places).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from strandcap.core import HAIR_REGIONS, Strands
+from strandcap.eval.metrics import Evaluation, evaluate
+
+#: regions whose strands score one another
+FAMILIES = {"eyelash": ("eyelash",), "eyebrow": ("eyebrow",)}
+_BEARD_FAMILY = ("beard", "mustache", "stubble", "unknown")
+
+
+def region_names_of(s: Strands) -> np.ndarray:
+    """``(S,)`` object array: each strand's region name ("unknown" where none)."""
+    return np.array(HAIR_REGIONS, object)[s.region]
+
+
+def family_of(region: str) -> tuple[str, ...]:
+    """The regions whose predicted strands score ``region``'s ground truth."""
+    return FAMILIES.get(region, _BEARD_FAMILY)
+
+
+def evaluate_by_region(pred: Strands, gt: Strands, thresholds=None) -> dict[str, Evaluation]:
+    """``{region: Evaluation}`` for every region the ground truth holds (unknown counted as
+    beard), in ``HAIR_REGIONS`` order: that region's GT strands against the predicted strands
+    of its family, at the region's thresholds (or ``thresholds`` for all)."""
+    gt_names = region_names_of(gt)
+    gt_names = np.where(gt_names == "unknown", "beard", gt_names)
+    pred_names = region_names_of(pred)
+    out = {}
+    for region in HAIR_REGIONS[1:]:
+        mine = gt_names == region
+        if not mine.any():
+            continue
+        theirs = np.isin(pred_names, family_of(region))
+        out[region] = evaluate(
+            pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)], thresholds=thresholds, region=region
+        )
+    return out
