@@ -370,6 +370,8 @@ def test_reconstruct_all_regions_delivers_one_groom_of_them(tmp_path):
     groom = read_strands(out / "strands.usdc")
     assert groom.n_strands == record["strands"] == sum(record["regions"].values())
     assert sorted(set(groom.region_names)) == ["eyebrow", "mustache"] and groom.grounded.mean() > 0.9
+    index = (out / "report.html").read_text()
+    assert 'href="eyebrow/report.html"' in index and 'href="mustache/report.html"' in index
 
 
 @pytest.mark.parametrize(
