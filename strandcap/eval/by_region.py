@@ -20,11 +20,6 @@ FAMILIES = {"eyelash": ("eyelash",), "eyebrow": ("eyebrow",)}
 _BEARD_FAMILY = ("beard", "mustache", "stubble", "unknown")
 
 
-def region_names_of(s: Strands) -> np.ndarray:
-    """``(S,)`` object array: each strand's region name ("unknown" where none)."""
-    return np.array(HAIR_REGIONS, object)[s.region]
-
-
 def family_of(region: str) -> tuple[str, ...]:
     """The regions whose predicted strands score ``region``'s ground truth."""
     return FAMILIES.get(region, _BEARD_FAMILY)
@@ -34,9 +29,9 @@ def evaluate_by_region(pred: Strands, gt: Strands, thresholds=None) -> dict[str,
     """``{region: Evaluation}`` for every region the ground truth holds (unknown counted as
     beard), in ``HAIR_REGIONS`` order: that region's GT strands against the predicted strands
     of its family, at the region's thresholds (or ``thresholds`` for all)."""
-    gt_names = region_names_of(gt)
+    gt_names = np.array(gt.region_names, object)
     gt_names = np.where(gt_names == "unknown", "beard", gt_names)
-    pred_names = region_names_of(pred)
+    pred_names = np.array(pred.region_names, object)
     out = {}
     for region in HAIR_REGIONS[1:]:
         mine = gt_names == region

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from strandcap.core import HAIR_REGIONS, HeadMesh, Strands, region_code
+from strandcap.core import HAIR_REGIONS, HeadMesh, Strands, polyline, region_code
 from strandcap.geometry.mesh_query import MeshQuery
 
 #: Mesh label names (lower case, before any ``_l``/``_r``/``.L`` suffix) that mean a hair region.
@@ -109,32 +109,32 @@ def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
     if s.n_strands == 0:
         return np.zeros(0, np.int8)
     face_codes = face_hair_codes(mesh)
+    sid = polyline.strand_index(s.offsets)
     hit = query.closest(s.points)
-    votes = _votes(face_codes[hit.faces], hit.distance, s, np.ones(s.n_points, bool))
+    votes = _votes(face_codes[hit.faces], hit.distance, sid, s.n_strands, np.ones(s.n_points, bool))
     unlabelled = votes.max(1) == 0
     if unlabelled.any() and (face_codes > 0).any():
         # those strands' points against the faces that name a region
         hair = np.flatnonzero(face_codes > 0)
         sub = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[hair]))
-        pts = np.isin(np.repeat(np.arange(s.n_strands), s.counts), np.flatnonzero(unlabelled))
+        pts = unlabelled[sid]
         near = sub.closest(s.points[pts])
         codes = np.zeros(s.n_points, np.int64)
         dist = np.full(s.n_points, np.inf)
         codes[pts] = face_codes[hair[near.faces]]
         dist[pts] = near.distance
-        votes[unlabelled] = _votes(codes, dist, s, dist <= LABEL_REACH_MM)[unlabelled]
+        votes[unlabelled] = _votes(codes, dist, sid, s.n_strands, dist <= LABEL_REACH_MM)[unlabelled]
     won = np.argmax(votes, 1).astype(np.int8)
     won[votes.max(1) == 0] = region_code(FALLBACK_REGION)
     return won
 
 
-def _votes(codes, distance, s: Strands, counted) -> np.ndarray:
-    """``(S, len(HAIR_REGIONS))`` summed votes: each point with ``counted`` votes for its
-    ``codes`` with weight exp(-distance / VOTE_MM); code 0 (no region) casts none."""
-    sid = np.repeat(np.arange(s.n_strands), s.counts)
+def _votes(codes, distance, sid, n_strands: int, counted) -> np.ndarray:
+    """``(S, len(HAIR_REGIONS))`` summed votes: each point (of strand ``sid``) with ``counted``
+    votes for its ``codes`` with weight exp(-distance / VOTE_MM); code 0 (no region) casts none."""
     n_codes = len(HAIR_REGIONS)
     weight = np.where(counted, np.exp(-np.asarray(distance, np.float64) / VOTE_MM), 0.0)
-    votes = np.bincount(sid * n_codes + codes, weights=weight, minlength=s.n_strands * n_codes)
+    votes = np.bincount(sid * n_codes + codes, weights=weight, minlength=n_strands * n_codes)
     votes = votes.reshape(-1, n_codes)
     votes[:, 0] = 0.0
     return votes

@@ -16,7 +16,7 @@ import numpy as np
 
 from strandcap.core import HAIR_REGIONS, HeadMesh, Strands
 from strandcap.geometry import MeshQuery
-from strandcap.geometry.hair_regions import strand_region_codes
+from strandcap.geometry.hair_regions import require_region_labels, strand_region_codes
 from strandcap.stages.grounding.beard import BeardGroundingConfig, ground_beard
 from strandcap.stages.grounding.eyebrow import EyebrowGroundingConfig, ground_eyebrow
 from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_eyelash
@@ -97,9 +97,13 @@ def ground(
     cfg = cfg or GroundingConfig()
     q = query or MeshQuery(mesh)
     if cfg.region == "auto":
-        regions = strand_regions(s, mesh, q)
-        carried = s.region > 0  # traced per region (stage II's region="auto"), or read from a file
-        regions[carried] = np.array(HAIR_REGIONS, object)[s.region[carried]]
+        require_region_labels(mesh)
+        # the region a strand carries (stage II's region="auto", or a file's); the labels' vote
+        # only for the others
+        regions = np.array(HAIR_REGIONS, object)[s.region]
+        unknown = np.flatnonzero(s.region == 0)
+        if len(unknown):
+            regions[unknown] = strand_regions(s[unknown], mesh, q)
     elif cfg.region in GROUNDING_REGIONS:
         regions = np.full(s.n_strands, cfg.region, object)
     else:

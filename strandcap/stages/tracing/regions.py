@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from strandcap.core import Strands, region_code
+from strandcap.core import Strands, polyline, region_code
 from strandcap.geometry.hair_regions import FALLBACK_REGION
 
 #: a Gaussian belongs to the region of the nearest traced strand within this, mm. Gaussians no
@@ -41,15 +41,14 @@ def gaussian_region_codes(
         return out
     dist, idx = cKDTree(s.points).query(points, distance_upper_bound=assign_mm, workers=-1)
     near = np.isfinite(dist)
-    sid = np.repeat(np.arange(s.n_strands), s.counts)
-    out[near] = codes[sid[idx[near]]]
+    out[near] = codes[polyline.strand_index(s.offsets)[idx[near]]]
     return out
 
 
 def gaussian_region_codes_reference(points, s: Strands, codes, assign_mm: float = ASSIGN_MM) -> np.ndarray:
     """Plain all-pairs version of :func:`gaussian_region_codes` (tests, small sets)."""
     out = np.full(len(points), region_code(FALLBACK_REGION), np.int8)
-    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    sid = polyline.strand_index(s.offsets)
     for i, p in enumerate(np.asarray(points, np.float64)):
         d = np.linalg.norm(s.points.astype(np.float64) - p, axis=1)
         j = int(np.argmin(d)) if len(d) else -1
