@@ -523,7 +523,7 @@ def reconstruct(
         if len(regions) > 1:
             from strandcap.pipeline import GROOM_FILES, combine_regions
 
-            record = combine_regions(out, regions, cap.mesh)
+            record = combine_regions(out, regions, cap, report=cfg.report)
             each = ", ".join(f"{r} {n}" for r, n in record["regions"].items())
             typer.echo(
                 f"all regions: {record['strands']} strands ({each}) in "

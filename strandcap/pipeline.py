@@ -412,12 +412,21 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
 GROOM_FILES = ("strands.npz", "strands.usdc", "strands.hair")
 
 
-def combine_regions(out, regions, mesh) -> dict:
+def combine_regions(out, regions, capture, report: bool = True) -> dict:
     """One groom of a capture's regions: the strands of ``OUT/REGION/strands.npz`` for each of
     ``regions`` (each strand keeps its region, roots and UVs) written together as
-    ``OUT/strands.npz``, ``.usdc`` (with ``mesh``) and ``.hair``, ``OUT/regions.json``
-    (strands per region) and ``OUT/report.html`` (the regions, their scores and links to their
-    reports). What a full-face capture delivers to a groomer: one file to load."""
+    ``OUT/strands.npz``, ``.usdc`` (with the capture's mesh) and ``.hair``, ``OUT/regions.json``
+    (strands per region) and, with ``report``, ``OUT/report.html`` (the regions, their scores,
+    links to their reports, the groom rendered by region and its UV root density:
+    :func:`strandcap.report.build_regions_page`). What a full-face capture delivers to a
+    groomer: one file to load.
+
+    Args:
+        out: the run folder holding one finished run per region.
+        regions: the regions to combine, in order.
+        capture: the :class:`~strandcap.core.Capture` they were reconstructed from.
+        report: write the page.
+    """
     from strandcap.core import Strands
     from strandcap.io import read_strands, write_strands
     from strandcap.io.atomic import write_text_atomic
@@ -426,43 +435,13 @@ def combine_regions(out, regions, mesh) -> dict:
     parts = {r: read_strands(out / r / "strands.npz") for r in regions}
     s = Strands.concatenate(list(parts.values()))
     write_strands(s, out / "strands.npz")
-    write_strands(s, out / "strands.usdc", mesh=mesh)
+    write_strands(s, out / "strands.usdc", mesh=capture.mesh)
     write_strands(s, out / "strands.hair")
     record = {"regions": {r: p.n_strands for r, p in parts.items()}, "strands": s.n_strands}
     write_text_atomic(out / "regions.json", json.dumps(record, indent=1))
-    write_text_atomic(out / "report.html", _regions_index(out, parts))
+    if report:
+        from strandcap.report import build_regions_page
+
+        write_text_atomic(out / "report.html", build_regions_page(out, parts, capture))
     log.info("combined %s into %s: %d strands", ", ".join(regions), out, s.n_strands)
     return record
-
-
-def _regions_index(out: Path, parts: dict) -> str:
-    """``OUT/report.html`` of a run of several regions: per region its strands, its scores at
-    the loosest threshold when it was scored (``REGION/metrics.json``) and a link to its report."""
-    import html
-
-    rows = []
-    for region, strands in parts.items():
-        scores = ""
-        metrics = out / region / "metrics.json"
-        if metrics.exists():
-            last = json.loads(metrics.read_text())["scores"][-1]
-            scores = (
-                f"F1 {last['f1']:.3f}, SC {last['sc']:.3f}, root accuracy {last['root_accuracy']:.3f} "
-                f"at {last['distance_mm']:g} mm / {last['angle_deg']:g} deg"
-            )
-        link = (
-            f'<a href="{html.escape(region)}/report.html">report</a>'
-            if (out / region / "report.html").exists()
-            else ""
-        )
-        rows.append(
-            f"<tr><td>{html.escape(region)}</td><td>{strands.n_strands}</td><td>{scores}</td><td>{link}</td></tr>"
-        )
-    total = sum(p.n_strands for p in parts.values())
-    return (
-        "<!doctype html><meta charset='utf-8'><title>strandcap: all regions</title>"
-        "<style>body{font-family:sans-serif;margin:2em}td,th{padding:.3em 1em;text-align:left}</style>"
-        f"<h1>{html.escape(str(out))}</h1><p>One groom of {total} strands: "
-        "<code>strands.usdc</code>, <code>strands.hair</code>, <code>strands.npz</code>.</p>"
-        "<table><tr><th>region</th><th>strands</th><th>scores</th><th></th></tr>" + "".join(rows) + "</table>"
-    )

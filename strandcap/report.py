@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from strandcap.core import Cameras, GaussianSet, HeadMesh, Strands
+from strandcap.core.conventions import region_code
 from strandcap.core.errors import StrandcapError
 from strandcap.io.json_records import read_json_object
 
@@ -92,6 +93,26 @@ def root_status_colors(strands: Strands) -> np.ndarray:
     col = np.tile([0.85, 0.15, 0.1], (strands.n_strands, 1))
     col[strands.grounded] = [0.1, 0.65, 0.2]
     return col
+
+
+#: ``(len(HAIR_REGIONS), 3)`` RGB per region code (``strandcap.core.conventions.HAIR_REGIONS``):
+#: unknown grey, eyelash blue, eyebrow orange, mustache purple, stubble green, beard brown.
+REGION_COLORS = np.array(
+    [
+        [0.5, 0.5, 0.5],
+        [0.1, 0.35, 0.9],
+        [0.9, 0.45, 0.05],
+        [0.6, 0.1, 0.7],
+        [0.2, 0.6, 0.2],
+        [0.45, 0.25, 0.1],
+    ]
+)
+
+
+def region_colors(strands: Strands) -> np.ndarray:
+    """``(S, 3)`` RGB per strand by its region (:data:`REGION_COLORS`)."""
+    code = np.clip(np.asarray(strands.region, np.int64), 0, len(REGION_COLORS) - 1)
+    return REGION_COLORS[code]
 
 
 def render_gaussians(
@@ -604,6 +625,98 @@ def _sc_breakdown_section(rows) -> list[str]:
         "in a detour; because that strand ends there or leaves along something else; and what "
         "covers the stretch instead (strandcap.eval.breakdown).</p>",
     ]
+
+
+def build_regions_page(
+    out, parts: dict[str, Strands], capture=None, cfg: ReportConfig | None = None, query=None
+) -> str:
+    """``OUT/report.html`` of a run of several regions (``reconstruct --region all``) as an HTML
+    string: per region its strands, its scores at the loosest threshold when it was scored
+    (``OUT/REGION/metrics.json``) and a link to its own report; with the ``capture`` (a
+    :class:`~strandcap.core.Capture`), the whole groom rendered from its first views coloured by
+    region beside the ground truth when the capture has one, and the UV root density of all the
+    regions' roots.
+
+    Args:
+        out: the run folder holding one folder per region.
+        parts: each region's strands, in the order the regions ran.
+        capture: the capture the regions were reconstructed from; None leaves the pictures out.
+        cfg: what to show (``views``: at most two views are rendered here).
+        query: a :class:`~strandcap.geometry.MeshQuery` of the capture's mesh, if one exists.
+    """
+    from strandcap.render.preview import render_preview
+
+    cfg = cfg or ReportConfig()
+    out = Path(out)
+    rows = []
+    for region, strands in parts.items():
+        scores = ""
+        metrics = out / region / "metrics.json"
+        if metrics.exists():
+            last = read_json_object(metrics)["scores"][-1]
+            scores = (
+                f"F1 {last['f1']:.3f}, SC {last['sc']:.3f}, root accuracy {last['root_accuracy']:.3f} "
+                f"at {last['distance_mm']:g} mm / {last['angle_deg']:g} deg"
+            )
+        link = (
+            f'<a href="{html.escape(region)}/report.html">report</a>'
+            if (out / region / "report.html").exists()
+            else ""
+        )
+        swatch = "".join(f"{int(255 * c):02x}" for c in REGION_COLORS[region_code(region)])
+        rows.append(
+            f'<tr><td class="l"><span class="bar" style="width:12px;background:#{swatch}"></span> '
+            f"{html.escape(region)}</td><td>{strands.n_strands}</td><td class='l'>{scores}</td>"
+            f"<td class='l'>{link}</td></tr>"
+        )
+    groom = Strands.concatenate(list(parts.values())) if parts else None
+    total = groom.n_strands if groom is not None else 0
+    page = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>strandcap: all regions</title>"
+        f"<style>{_CSS}</style></head><body>",
+        f"<h1>strandcap run: all regions</h1><p class='sub'>{html.escape(str(out))}</p>",
+        f"<p>One groom of {total} strands: <code>strands.usdc</code>, <code>strands.hair</code>, "
+        "<code>strands.npz</code>.</p>",
+        "<table><tr><th class='l'>region</th><th>strands</th><th class='l'>scores</th><th></th></tr>"
+        + "".join(rows)
+        + "</table>",
+    ]
+    if capture is not None and groom is not None and groom.n_strands:
+        from strandcap.geometry import MeshQuery
+        from strandcap.io import read_strands
+
+        cap = capture
+        q = query or MeshQuery(cap.mesh)
+        gt = None
+        if cap.root and (Path(cap.root) / "gt_strands.npz").exists():
+            gt = read_strands(Path(cap.root) / "gt_strands.npz")
+        figs = []
+        for i in _pick_views(len(cap.views), set(), min(cfg.views, 2)):
+            v = cap.views[i]
+            factor = min(cfg.scale, cfg.max_side / max(v.width, v.height))
+            cams = scaled_cameras(cap.cameras, i, factor)
+            for strands, what in ((groom, "the groom"), (gt, "ground truth")):
+                if strands is None:
+                    continue
+                colors = region_colors(strands)
+                img = render_preview(cams, 0, cap.mesh, strands, strand_colors=colors, query=q)
+                figs.append(_figure(img, f"{v.name}: {what} ({strands.n_strands} strands), by region"))
+        page.append('<h2 id="groom">The groom, coloured by region</h2>')
+        page.append('<div class="row">' + "".join(figs) + "</div>")
+        if cap.mesh.has_uvs:
+            uv_img, uv_info = uv_density_map(groom, cap.mesh, cfg)
+            page.append('<h2 id="uv">UV root density, all regions</h2>')
+            page.append(
+                '<div class="row">'
+                + _figure(
+                    uv_img,
+                    f"roots per mm² of skin over the UV layout ({uv_info['roots']} with UVs)",
+                    big=True,
+                )
+                + "</div>"
+            )
+    page.append("</body></html>")
+    return "".join(page)
 
 
 def write_report(run_dir, capture=None, cfg: ReportConfig | None = None, query=None) -> Path:

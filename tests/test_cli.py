@@ -372,6 +372,9 @@ def test_reconstruct_all_regions_delivers_one_groom_of_them(tmp_path):
     assert sorted(set(groom.region_names)) == ["eyebrow", "mustache"] and groom.grounded.mean() > 0.9
     index = (out / "report.html").read_text()
     assert 'href="eyebrow/report.html"' in index and 'href="mustache/report.html"' in index
+    # the whole groom drawn by region, and its roots over the UV layout
+    assert 'id="groom"' in index and index.count("by region") >= 1 and 'id="uv"' in index
+    assert index.count("data:image/png;base64,") >= 2
 
 
 @pytest.mark.parametrize(

@@ -228,3 +228,23 @@ def test_a_path_stops_at_its_hairs_gap_instead_of_stepping_onto_the_neighbour():
     assert first.points[:, 0].max() == pytest.approx(4.5, abs=0.35)
     assert np.abs(first.points[:, 1]).max() < 0.03
     assert TRACE_PRESETS["eyebrow"].max_shift_mm == 0.1
+
+
+def test_direction_inertia_smooths_a_path_through_scattered_axes():
+    # one straight hair whose needle axes scatter by 8 deg (stage I's are 4-7 deg)
+    rng = np.random.default_rng(0)
+    p, d, a = line_points([0, 0, 0], [1, 0, 0], 10.0, noise=0.02, rng=rng)
+    d = d + np.c_[np.zeros(len(d)), rng.normal(0, np.radians(8), (len(d), 2))]
+    op = OrientedPoints(p, d / np.linalg.norm(d, axis=1, keepdims=True), a, np.arange(len(p)))
+
+    def mean_turn_deg(cfg):
+        s = trace(op, cfg)
+        assert s.n_strands == 1 and s.arc_lengths()[0] == pytest.approx(10.0, abs=0.35)
+        seg = np.diff(s.points.astype(np.float64), axis=0)
+        seg /= np.linalg.norm(seg, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.clip(np.sum(seg[1:] * seg[:-1], 1), -1, 1))).mean()
+
+    plain = mean_turn_deg(TraceConfig())
+    smooth = mean_turn_deg(TraceConfig(direction_inertia=0.5))
+    assert smooth < 0.95 * plain
+    assert TRACE_PRESETS["eyebrow"].direction_inertia == 0.5

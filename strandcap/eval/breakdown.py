@@ -101,7 +101,9 @@ def _covered(gs, ps, want, d: float, a: float, k: int = 64, chunk: int = 200_000
         dd, _, ang = pair_geometry_reference(
             gs.points, gs.tangents, ps.seg_a, ps.seg_b, ps.seg_ta, ps.seg_tb, r[i], idx[i, j]
         )
-        ok = (dd <= d) & (ang <= a + 1e-9)
+        # strands are float32: at ~100 mm from the origin a coordinate holds ~1e-5 mm, so a
+        # sample that far from the threshold may fall either side of it in the evaluator's sums
+        ok = (dd <= d + 1e-5) & (ang <= a + 1e-9)
         covered[r[i[ok]]] = True
     return covered
 

@@ -82,6 +82,15 @@ class TraceConfig:
             of the hair length lay within 0.03 mm of another strand (GT: 3%) and the groom held
             1.68x the GT hair length (strandcap's, 2026-12-18). 0.03 mm: a third of the spacing
             of neighbouring brow hairs, twice the scatter of a traced path. 0: off.
+        direction_inertia: beta in [0, 1): each step's new direction is the normalised blend
+            (1 - beta) u + beta v of the neighbours' consensus u (eq. 8) and the path's
+            direction v, a low-pass of about 1 / (1 - beta) steps along the path (strandcap's;
+            hair bends smoothly, while stage I's axes scatter by several degrees from needle to
+            needle). The eyebrow preset uses 0.5: over the five stage-I-like brow grooms of
+            ``bench_tracing.py subjects`` SC rose on every groom, by 0.003 / 0.003 / 0.002 at
+            0.1 / 0.2 / 0.5 mm on average, F1 unchanged; on the eyelash (four grooms) it was
+            mixed and on the beards it changed nothing or cost up to 0.001
+            (benchmarks/README.md, twenty-third session). 0: off (eq. 8's direction).
     """
 
     step_mm: float = 0.3
@@ -99,6 +108,7 @@ class TraceConfig:
     angular_sigma_deg: float = 0.0
     max_shift_mm: float = 0.0
     retrace_mm: float = 0.03
+    direction_inertia: float = 0.0
 
 
 #: Region presets (eyelashes are finer: 0.1 mm steps, paper appendix).
@@ -124,6 +134,7 @@ TRACE_PRESETS = {
     # 0.975; real stage I output, 25 -> 20 deg: the 1024-px brow 0.798 / 0.868 / 0.963 -> 0.806 /
     # 0.873 / 0.964, the 512-px demo brow 0.641 / 0.763 / 0.935 -> 0.648 / 0.766 / 0.935, the
     # demo's new groom 0.661 / 0.789 / 0.940 -> 0.671 / 0.797 / 0.937 (F1 higher on all four).
+    # Direction inertia 0.5 (twenty-third session; see ``TraceConfig.direction_inertia``).
     "eyebrow": TraceConfig(
         radius_mm=0.2,
         angle_deg=20.0,
@@ -131,6 +142,7 @@ TRACE_PRESETS = {
         lateral_sigma_mm=0.05,
         angular_sigma_deg=6.0,
         max_shift_mm=0.1,
+        direction_inertia=0.5,
     ),
     # beards and mustaches as fine as the brows (radius 0.2, cylinder 0.06 against 0.3 and
     # 0.12 before 2026-12-18): the wider cylinder consumed a parallel neighbour's Gaussians as
@@ -155,8 +167,8 @@ TRACE_PRESETS = {
 
 # Kernels take the point field as one tuple F = (pts, dirs, alpha, order, cell_start, keys,
 # col_start, origin, cell, dims) (a sparse PointGrid) and the parameters as P = (step, radius, cos_a,
-# weighted, r_c, cos_sim, min_len, crossing_aware, lateral, 1 / angular sigma^2, max_shift), so every
-# helper shares one signature.
+# weighted, r_c, cos_sim, min_len, crossing_aware, lateral, 1 / angular sigma^2, max_shift,
+# direction inertia), so every helper shares one signature.
 
 
 @numba.njit(cache=True)
@@ -218,6 +230,12 @@ def _euler_step(px, py, pz, vx, vy, vz, F, P, alive, any_point=False):
         return False, px, py, pz, vx, vy, vz
     if ux * vx + uy * vy + uz * vz < 0:
         ux, uy, uz = -ux, -uy, -uz
+    beta = P[11]
+    if beta > 0:  # keep part of the path's own direction: hair bends smoothly
+        keep = 1.0 - beta
+        ux, uy, uz = keep * ux + beta * vx, keep * uy + beta * vy, keep * uz + beta * vz
+        nu = np.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / nu, uy / nu, uz / nu
     # the mean fell back onto p: stop rather than loop in place
     if (nx - px) ** 2 + (ny - py) ** 2 + (nz - pz) ** 2 < (0.05 * step) ** 2:
         return False, px, py, pz, vx, vy, vz
@@ -412,6 +430,7 @@ def trace(op: OrientedPoints, cfg: TraceConfig | None = None) -> Strands:
         float(cfg.lateral_sigma_mm),
         1.0 / np.radians(cfg.angular_sigma_deg) ** 2 if cfg.angular_sigma_deg > 0 else 0.0,
         float(cfg.max_shift_mm),
+        float(cfg.direction_inertia),
     )
     bridge_steps = int(np.floor(cfg.bridge_mm / cfg.step_mm + 1e-9)) if cfg.bridge_mm > 0 else 0
     out, offsets = _trace_all(

@@ -64,7 +64,14 @@ POSITIVE_FIELDS = frozenset(
     }
 )
 #: Tracing fields that are shares, between 0 and 1.
-FRACTION_FIELDS = frozenset({"stitch.enclosed_fraction", "stitch.min_change_fraction", "reorient.min_matte"})
+FRACTION_FIELDS = frozenset(
+    {
+        "stitch.enclosed_fraction",
+        "stitch.min_change_fraction",
+        "reorient.min_matte",
+        "trace.direction_inertia",
+    }
+)
 
 
 @dataclass
