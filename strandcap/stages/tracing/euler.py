@@ -86,11 +86,14 @@ class TraceConfig:
             (1 - beta) u + beta v of the neighbours' consensus u (eq. 8) and the path's
             direction v, a low-pass of about 1 / (1 - beta) steps along the path (strandcap's;
             hair bends smoothly, while stage I's axes scatter by several degrees from needle to
-            needle). The eyebrow preset uses 0.5: over the five stage-I-like brow grooms of
-            ``bench_tracing.py subjects`` SC rose on every groom, by 0.003 / 0.003 / 0.002 at
-            0.1 / 0.2 / 0.5 mm on average, F1 unchanged; on the eyelash (four grooms) it was
-            mixed and on the beards it changed nothing or cost up to 0.001
-            (benchmarks/README.md, twenty-third session). 0: off (eq. 8's direction).
+            needle). The eyebrow preset uses 0.5: on the eyebrow demo's real stage I output SC
+            0.671 / 0.797 / 0.937 -> 0.690 / 0.811 / 0.944 at 0.1 / 0.2 / 0.5 mm (0.3: 0.680 /
+            0.801 / 0.943, 0.7: 0.687 / 0.807 / 0.945); over the five stage-I-like brow grooms
+            of ``bench_tracing.py subjects`` the mean SC rose by 0.003 / 0.003 / 0.002, at 0.5 mm
+            on every groom, F1 unchanged; with stage I's noisier axes (``CALIBRATED``, three
+            grooms) by 0.016 / 0.011 / 0.003. On the eyelash (four grooms) it was mixed and on
+            the beards it changed nothing or cost up to 0.001 (benchmarks/README.md,
+            twenty-third session). 0: off (eq. 8's direction).
     """
 
     step_mm: float = 0.3
