@@ -270,20 +270,6 @@ def face_rows(skin, q):
     return rows
 
 
-#: per-region colours of the full face's pictures (HAIR_REGIONS order: unknown, eyelash, eyebrow,
-#: mustache, stubble, beard)
-REGION_COLOURS = np.array(
-    [
-        [0.5, 0.5, 0.5],
-        [0.1, 0.35, 0.9],
-        [0.9, 0.45, 0.05],
-        [0.6, 0.1, 0.7],
-        [0.2, 0.6, 0.2],
-        [0.45, 0.25, 0.1],
-    ]
-)
-
-
 def face_picture(s, grooms, skin, q, name="full_face_auto.png"):
     """The left eye's lashes and brow and the beard: the ground truth (left) and the strands of
     the ``region="auto"`` run (right), coloured by region."""
@@ -293,6 +279,7 @@ def face_picture(s, grooms, skin, q, name="full_face_auto.png"):
     from strandcap.core.cameras import look_at
     from strandcap.io.images import write_image
     from strandcap.render.preview import render_preview
+    from strandcap.report import region_colors
 
     gt = Strands.concatenate([g for _, g in grooms])
     lash = grooms[0][1]
@@ -309,9 +296,7 @@ def face_picture(s, grooms, skin, q, name="full_face_auto.png"):
             k = K.copy()
             k[0, 0] = k[1, 1] = f * w
             cams = Cameras(look_at(eye, aim)[None], k[None], [w], [h])
-            img = render_preview(
-                cams, 0, skin, strands, strand_colors=REGION_COLOURS[strands.region], query=q
-            )
+            img = render_preview(cams, 0, skin, strands, strand_colors=region_colors(strands), query=q)
             img = np.ascontiguousarray((img * 255).astype(np.uint8))
             cv2.putText(img, title, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 1, cv2.LINE_AA)
             tiles.append(img)
