@@ -442,6 +442,6 @@ def combine_regions(out, regions, capture, report: bool = True) -> dict:
     if report:
         from strandcap.report import build_regions_page
 
-        write_text_atomic(out / "report.html", build_regions_page(out, parts, capture))
+        write_text_atomic(out / "report.html", build_regions_page(out, parts, s, capture))
     log.info("combined %s into %s: %d strands", ", ".join(regions), out, s.n_strands)
     return record

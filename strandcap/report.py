@@ -628,7 +628,12 @@ def _sc_breakdown_section(rows) -> list[str]:
 
 
 def build_regions_page(
-    out, parts: dict[str, Strands], capture=None, cfg: ReportConfig | None = None, query=None
+    out,
+    parts: dict[str, Strands],
+    groom: Strands,
+    capture=None,
+    cfg: ReportConfig | None = None,
+    query=None,
 ) -> str:
     """``OUT/report.html`` of a run of several regions (``reconstruct --region all``) as an HTML
     string: per region its strands, its scores at the loosest threshold when it was scored
@@ -640,6 +645,7 @@ def build_regions_page(
     Args:
         out: the run folder holding one folder per region.
         parts: each region's strands, in the order the regions ran.
+        groom: all of them in one set (what ``OUT/strands.npz`` holds).
         capture: the capture the regions were reconstructed from; None leaves the pictures out.
         cfg: what to show (``views``: at most two views are rendered here).
         query: a :class:`~strandcap.geometry.MeshQuery` of the capture's mesh, if one exists.
@@ -669,8 +675,7 @@ def build_regions_page(
             f"{html.escape(region)}</td><td>{strands.n_strands}</td><td class='l'>{scores}</td>"
             f"<td class='l'>{link}</td></tr>"
         )
-    groom = Strands.concatenate(list(parts.values())) if parts else None
-    total = groom.n_strands if groom is not None else 0
+    total = groom.n_strands
     page = [
         "<!doctype html><html><head><meta charset='utf-8'><title>strandcap: all regions</title>"
         f"<style>{_CSS}</style></head><body>",
@@ -681,7 +686,7 @@ def build_regions_page(
         + "".join(rows)
         + "</table>",
     ]
-    if capture is not None and groom is not None and groom.n_strands:
+    if capture is not None and groom.n_strands:
         from strandcap.geometry import MeshQuery
         from strandcap.io import read_strands
 
