@@ -92,7 +92,7 @@ class TraceConfig:
             of ``bench_tracing.py subjects`` the mean SC rose by 0.003 / 0.003 / 0.002, at 0.5 mm
             on every groom, F1 unchanged; with stage I's noisier axes (``CALIBRATED``, three
             grooms) by 0.016 / 0.011 / 0.003. On the eyelash (four grooms) it was mixed and on
-            the beards it changed nothing or cost up to 0.001 (benchmarks/README.md,
+            the beards it changed nothing or cost up to 0.0014 (benchmarks/README.md,
             twenty-third session). 0: off (eq. 8's direction).
     """
 
