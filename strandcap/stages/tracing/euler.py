@@ -82,7 +82,7 @@ class TraceConfig:
             of the hair length lay within 0.03 mm of another strand (GT: 3%) and the groom held
             1.68x the GT hair length (strandcap's, 2026-12-18). 0.03 mm: a third of the spacing
             of neighbouring brow hairs, twice the scatter of a traced path. 0: off.
-        direction_inertia: beta in [0, 1): each step's new direction is the normalised blend
+        direction_inertia: beta in [0, 1] (1 never turns): each step's new direction is the normalised blend
             (1 - beta) u + beta v of the neighbours' consensus u (eq. 8) and the path's
             direction v, a low-pass of about 1 / (1 - beta) steps along the path (strandcap's;
             hair bends smoothly, while stage I's axes scatter by several degrees from needle to
