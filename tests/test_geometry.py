@@ -141,6 +141,34 @@ def test_sparse_point_grid_finds_exactly_the_points_within_reach(cell):
         assert near <= set(seen)
 
 
+def test_point_grid_helpers_bounds_gather_scatter_and_balanced_runs():
+    """``point_bounds`` is numpy's min / max; ``take_rows`` / ``put_rows`` are ``a[order]`` and
+    its inverse; ``balanced_cell_runs`` covers every cell once, in order, with runs of about
+    equal point counts (whole cells: a crowded cell may make one run longer)."""
+    from strandcap.geometry.point_grid import PointGrid, balanced_cell_runs, point_bounds, put_rows, take_rows
+
+    rng = np.random.default_rng(3)
+    pts = np.vstack([rng.normal(0, 0.2, (4000, 3)), rng.uniform(-9, 9, (500, 3))])
+    lo, hi = point_bounds(pts)
+    np.testing.assert_array_equal(lo, pts.min(0))
+    np.testing.assert_array_equal(hi, pts.max(0))
+    np.testing.assert_array_equal(point_bounds(pts[:1])[0], pts[0])
+    order = rng.permutation(len(pts))
+    np.testing.assert_array_equal(take_rows(pts, order), pts[order])
+    np.testing.assert_array_equal(put_rows(take_rows(pts, order), order), pts)
+    grid = PointGrid(pts, 0.1)
+    n_cells = len(grid.keys)
+    for n_runs in (1, 7, 64, 10 * n_cells):
+        runs = balanced_cell_runs(grid.cell_start, n_runs)
+        assert runs[0] == 0 and runs[-1] == n_cells and np.all(np.diff(runs) > 0)
+        assert len(runs) - 1 <= n_runs
+        sizes = np.diff(grid.cell_start[runs])
+        assert sizes.sum() == len(pts)
+        biggest_cell = np.diff(grid.cell_start).max()
+        assert sizes.max() <= len(pts) / min(n_runs, n_cells) + biggest_cell + 1
+    assert np.array_equal(balanced_cell_runs(np.array([0]), 4), [0])
+
+
 @pytest.mark.parametrize("cell_fraction", [1.0, 0.5, 0.2])
 @pytest.mark.parametrize("k", [1, 12, 5000])
 def test_nearest_within_matches_a_kd_tree(cell_fraction, k):

@@ -115,6 +115,51 @@ def test_mean_shift_matches_reference(weighting):
     np.testing.assert_allclose(fast.dirs, ref.dirs, atol=1e-7)
 
 
+def test_mean_shift_does_not_depend_on_how_threads_share_the_cells():
+    """The compiled step gives each thread whole cells (``balanced_cell_runs``); one run or
+    hundreds, the result is bit for bit the same: each point sums its neighbours in one order."""
+    from strandcap.geometry.point_grid import PointGrid, put_rows, take_rows
+    from strandcap.stages.tracing.filtering import _mean_shift_step
+
+    rng = np.random.default_rng(4)
+    n = 5000
+    pts = rng.normal(0, 0.5, (n, 3))
+    d = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    alpha = rng.uniform(0.05, 1.0, n) ** 2
+    cfg = MeanShiftConfig()
+    grid = PointGrid(pts, cfg.radius_mm)
+    table = angular_kernel_table(np.radians(cfg.sigma_d_deg))
+    outs = []
+    for runs in (np.array([0, len(grid.keys)]), np.arange(len(grid.keys) + 1)):
+        out_p, out_d = np.empty_like(pts), np.empty_like(d)
+        _mean_shift_step(
+            take_rows(pts, grid.order),
+            take_rows(d, grid.order),
+            alpha[grid.order],
+            grid.keys,
+            grid.cell_start,
+            grid.col_start,
+            grid.dims,
+            runs,
+            cfg.radius_mm,
+            cfg.sigma_p_mm,
+            table,
+            out_p,
+            out_d,
+        )
+        outs.append((put_rows(out_p, grid.order), put_rows(out_d, grid.order)))
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    np.testing.assert_array_equal(outs[0][1], outs[1][1])
+    full = mean_shift(OrientedPoints(pts, d, np.sqrt(alpha), np.arange(n)), MeanShiftConfig(iterations=1))
+    np.testing.assert_array_equal(full.points, outs[0][0])
+
+
+def test_mean_shift_of_no_points_is_empty():
+    empty = OrientedPoints(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64))
+    assert len(mean_shift(empty, MeanShiftConfig())) == 0
+
+
 @pytest.mark.parametrize("sigma_deg", [5.0, 30.0, 60.0])
 def test_angular_table_interpolates_the_kernel_within_3e8(sigma_deg):
     sigma = np.radians(sigma_deg)

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from strandcap.core import GaussianSet
-from strandcap.geometry.point_grid import PointGrid, cell_block, cell_span
+from strandcap.geometry.point_grid import PointGrid, balanced_cell_runs, cell_span, put_rows, take_rows
 
 
 @dataclass
@@ -165,9 +165,8 @@ def _mean_shift_step(
     keys,
     cell_start,
     col_start,
-    origin,
-    cell,
     dims,
+    chunk_cells,
     radius,
     sigma_p,
     angular_table,
@@ -175,54 +174,68 @@ def _mean_shift_step(
     out_d,
 ):
     """One Jacobi iteration over points given in grid order (``PointGrid.order``), so that a
-    cell's neighbours are contiguous in memory; the outputs are in that order too.
+    cell's points and its neighbours are contiguous in memory; the outputs are in that order too.
     ``alpha_w`` is the opacity weight alpha^lambda per point; ``angular_table`` is
-    :func:`angular_kernel_table` (the angular term by |cos theta|, interpolated linearly)."""
-    n = pts.shape[0]
+    :func:`angular_kernel_table` (the angular term by |cos theta|, interpolated linearly).
+
+    Every point of a cell shares the cell's 3^3 block of neighbours, so the block's nine column
+    runs are looked up once per cell, not once per point (a beard's cells hold about three
+    points: the lookups were 45% of the time). Threads take the cells in ``chunk_cells`` runs
+    (``chunk_cells[c]:chunk_cells[c + 1]``) of about equal point counts. Neighbours are summed in
+    the same order as a per-point loop would, so the result does not depend on the chunking."""
     inv2p = 1.0 / (2.0 * sigma_p * sigma_p)
     steps = angular_table.shape[0] - 1
     r2 = radius * radius
-    for i in numba.prange(n):
-        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-        dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-        w0 = alpha_w[i]  # self term: x_0 = p, v_0 = d
-        sw = w0
-        spx, spy, spz = w0 * px, w0 * py, w0 * pz
-        sdx, sdy, sdz = w0 * dx, w0 * dy, w0 * dz
-        a0, a1, b0, b1, c0, c1 = cell_block(px, py, pz, origin, cell, dims)
-        for a in range(a0, a1):
-            for b in range(b0, b1):
-                q0, q1 = cell_span(keys, cell_start, col_start, dims, a, b, c0, c1)
-                for k in range(q0, q1):
-                    if k == i:
-                        continue
-                    mx, my, mz = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
-                    if mx * mx + my * my + mz * mz > r2:
-                        continue
-                    vx, vy, vz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
-                    vd = vx * dx + vy * dy + vz * dz
-                    if vd < 0:  # undirected: align the neighbour with d
-                        vx, vy, vz, vd = -vx, -vy, -vz, -vd
-                    if vd < 1e-3:
-                        continue  # parallel to the plane: no intersection
-                    # the neighbour's line mu + s v meets the plane (x - p) . d = 0
-                    s = -(mx * dx + my * dy + mz * dz) / vd
-                    xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
-                    ex, ey, ez = xx - px, xy - py, xz - pz
-                    u = min(vd, 1.0) * steps
-                    j = min(int(u), steps - 1)
-                    ang = angular_table[j] + (u - j) * (angular_table[j + 1] - angular_table[j])
-                    w = alpha_w[k] * ang * np.exp(-(ex * ex + ey * ey + ez * ez) * inv2p)
-                    sw += w
-                    spx += w * xx
-                    spy += w * xy
-                    spz += w * xz
-                    sdx += w * vx
-                    sdy += w * vy
-                    sdz += w * vz
-        out_p[i, 0], out_p[i, 1], out_p[i, 2] = spx / sw, spy / sw, spz / sw
-        nd = np.sqrt(sdx * sdx + sdy * sdy + sdz * sdz)
-        out_d[i, 0], out_d[i, 1], out_d[i, 2] = sdx / nd, sdy / nd, sdz / nd
+    nz, ny = dims[2], dims[1]
+    for ch in numba.prange(chunk_cells.shape[0] - 1):
+        span = np.empty((9, 2), np.int64)
+        for m in range(chunk_cells[ch], chunk_cells[ch + 1]):
+            key = keys[m]
+            ci, cj, ck = key // (nz * ny), (key // nz) % ny, key % nz
+            n_span, c0, c1 = 0, max(ck - 1, 0), min(ck + 1, nz - 1)
+            for a in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+                for b in range(max(cj - 1, 0), min(cj + 2, ny)):
+                    q0, q1 = cell_span(keys, cell_start, col_start, dims, a, b, c0, c1)
+                    span[n_span, 0], span[n_span, 1] = q0, q1
+                    n_span += 1
+            for i in range(cell_start[m], cell_start[m + 1]):
+                px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+                dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                w0 = alpha_w[i]  # self term: x_0 = p, v_0 = d
+                sw = w0
+                spx, spy, spz = w0 * px, w0 * py, w0 * pz
+                sdx, sdy, sdz = w0 * dx, w0 * dy, w0 * dz
+                for u_span in range(n_span):
+                    for k in range(span[u_span, 0], span[u_span, 1]):
+                        if k == i:
+                            continue
+                        mx, my, mz = pts[k, 0] - px, pts[k, 1] - py, pts[k, 2] - pz
+                        if mx * mx + my * my + mz * mz > r2:
+                            continue
+                        vx, vy, vz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+                        vd = vx * dx + vy * dy + vz * dz
+                        if vd < 0:  # undirected: align the neighbour with d
+                            vx, vy, vz, vd = -vx, -vy, -vz, -vd
+                        if vd < 1e-3:
+                            continue  # parallel to the plane: no intersection
+                        # the neighbour's line mu + s v meets the plane (x - p) . d = 0
+                        s = -(mx * dx + my * dy + mz * dz) / vd
+                        xx, xy, xz = pts[k, 0] + s * vx, pts[k, 1] + s * vy, pts[k, 2] + s * vz
+                        ex, ey, ez = xx - px, xy - py, xz - pz
+                        u = min(vd, 1.0) * steps
+                        j = min(int(u), steps - 1)
+                        ang = angular_table[j] + (u - j) * (angular_table[j + 1] - angular_table[j])
+                        w = alpha_w[k] * ang * np.exp(-(ex * ex + ey * ey + ez * ez) * inv2p)
+                        sw += w
+                        spx += w * xx
+                        spy += w * xy
+                        spz += w * xz
+                        sdx += w * vx
+                        sdy += w * vy
+                        sdz += w * vz
+                out_p[i, 0], out_p[i, 1], out_p[i, 2] = spx / sw, spy / sw, spz / sw
+                nd = np.sqrt(sdx * sdx + sdy * sdy + sdz * sdz)
+                out_d[i, 0], out_d[i, 1], out_d[i, 2] = sdx / nd, sdy / nd, sdz / nd
 
 
 def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
@@ -234,28 +247,27 @@ def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
     alpha_w = np.ascontiguousarray(op.opacity, np.float64) ** lam
     table = angular_kernel_table(np.radians(cfg.sigma_d_deg))
     for _ in range(cfg.iterations):
+        if not len(pts):
+            break
         grid = PointGrid(pts, cfg.radius_mm)
         order = grid.order
-        pts, dirs, alpha_sorted = pts[order], dirs[order], alpha_w[order]
         out_p, out_d = np.empty_like(pts), np.empty_like(dirs)
         _mean_shift_step(
-            pts,
-            dirs,
-            alpha_sorted,
+            take_rows(pts, order),
+            take_rows(dirs, order),
+            take_rows(alpha_w[:, None], order)[:, 0],
             grid.keys,
             grid.cell_start,
             grid.col_start,
-            grid.origin,
-            grid.cell,
             grid.dims,
+            balanced_cell_runs(grid.cell_start, 64 * numba.get_num_threads()),
             cfg.radius_mm,
             cfg.sigma_p_mm,
             table,
             out_p,
             out_d,
         )
-        pts, dirs = np.empty_like(out_p), np.empty_like(out_d)
-        pts[order], dirs[order] = out_p, out_d
+        pts, dirs = put_rows(out_p, order), put_rows(out_d, order)
     return OrientedPoints(pts, dirs, op.opacity, op.parent)
 
 
