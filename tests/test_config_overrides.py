@@ -87,7 +87,7 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     # the strands are smoothed over a few pixels there, over about one step at fine footprints
     from strandcap.stages.tracing.pipeline import SMOOTH_PX
 
-    assert cfg.smooth_config().sigma_mm == pytest.approx(0.3)  # about one Euler step
+    assert cfg.smooth_config().sigma_mm == pytest.approx(0.45)  # one and a half Euler steps
     assert coarse.smooth.sigma_mm == pytest.approx(SMOOTH_PX * 0.3)
 
 
