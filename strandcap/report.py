@@ -690,26 +690,25 @@ def build_regions_page(
         from strandcap.geometry import MeshQuery
         from strandcap.io import read_strands
 
-        cap = capture
-        q = query or MeshQuery(cap.mesh)
+        q = query or MeshQuery(capture.mesh)
         gt = None
-        if cap.root and (Path(cap.root) / "gt_strands.npz").exists():
-            gt = read_strands(Path(cap.root) / "gt_strands.npz")
+        if capture.root and (Path(capture.root) / "gt_strands.npz").exists():
+            gt = read_strands(Path(capture.root) / "gt_strands.npz")
         figs = []
-        for i in _pick_views(len(cap.views), set(), min(cfg.views, 2)):
-            v = cap.views[i]
+        for i in _pick_views(len(capture.views), set(), min(cfg.views, 2)):
+            v = capture.views[i]
             factor = min(cfg.scale, cfg.max_side / max(v.width, v.height))
-            cams = scaled_cameras(cap.cameras, i, factor)
+            cams = scaled_cameras(capture.cameras, i, factor)
             for strands, what in ((groom, "the groom"), (gt, "ground truth")):
                 if strands is None:
                     continue
                 colors = region_colors(strands)
-                img = render_preview(cams, 0, cap.mesh, strands, strand_colors=colors, query=q)
+                img = render_preview(cams, 0, capture.mesh, strands, strand_colors=colors, query=q)
                 figs.append(_figure(img, f"{v.name}: {what} ({strands.n_strands} strands), by region"))
         page.append('<h2 id="groom">The groom, coloured by region</h2>')
         page.append('<div class="row">' + "".join(figs) + "</div>")
-        if cap.mesh.has_uvs:
-            uv_img, uv_info = uv_density_map(groom, cap.mesh, cfg)
+        if capture.mesh.has_uvs:
+            uv_img, uv_info = uv_density_map(groom, capture.mesh, cfg)
             page.append('<h2 id="uv">UV root density, all regions</h2>')
             page.append(
                 '<div class="row">'

@@ -255,7 +255,7 @@ def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
         _mean_shift_step(
             take_rows(pts, order),
             take_rows(dirs, order),
-            take_rows(alpha_w[:, None], order)[:, 0],
+            alpha_w[order],  # 1-D: numpy's gather is fast here
             grid.keys,
             grid.cell_start,
             grid.col_start,
