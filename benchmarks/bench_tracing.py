@@ -174,6 +174,12 @@ def quality_row(
     }
 
 
+def counted_every_d(pred, gt, hair):
+    """The scores with the points resampled every d counted themselves, as ``evaluate`` counted
+    them before 2026-12-22 (``subdivisions=1``; ``strandcap.eval.metrics``), side by side."""
+    return evaluate(pred, gt, region=hair, subdivisions=1).scores
+
+
 def subject_rows(skin, q):
     """The quality rows averaged over ``PAPER_SUBJECTS[hair]`` grooms (seeds 0..n-1, each a new
     groom and its stage-I-like Gaussians), as the paper's Table 2 averages F1 and SC over n
@@ -184,7 +190,7 @@ def subject_rows(skin, q):
     for groom in ("eyebrow", "eyelash", "beard"):
         hair = STYLES[groom].hair_type
         n = PAPER_SUBJECTS[hair]
-        scores, roots, seconds = [], [], []
+        scores, roots, seconds, before = [], [], [], []
         for seed in range(n):
             gt = make_groom(groom, skin, seed=seed)
             g = gaussians_from_strands(gt, skin, None, seed=seed)
@@ -194,8 +200,10 @@ def subject_rows(skin, q):
             ev = evaluate(s, gt, region=hair)
             scores.append([y for x in ev.scores for y in (x.f1, x.sc)])
             roots.append(min(x.root_accuracy for x in ev.scores))
+            before.append([y for x in counted_every_d(s, gt, hair) for y in (x.f1, x.sc)])
         a = np.array(scores)
         mean, sd, low = a.mean(0), a.std(0, ddof=1), a.min(0)
+        mean_before = np.array(before).mean(0)
         paper = PAPER[hair]
         pairs = [(0, 1), (2, 3), (4, 5)]
         rows.append(
@@ -208,12 +216,15 @@ def subject_rows(skin, q):
                 + " / ".join(f"{sd[i]:.4f}, {sd[j]:.4f}" for i, j in pairs)
                 + "; lowest groom "
                 + " / ".join(f"{low[i]:.4f}, {low[j]:.4f}" for i, j in pairs)
-                + f"; root acc mean {np.mean(roots):.3f}, lowest {min(roots):.3f}",
+                + f"; root acc mean {np.mean(roots):.3f}, lowest {min(roots):.3f}"
+                + "; points counted every d (before 2026-12-22): mean F1, SC "
+                + " / ".join(f"{mean_before[i]:.4f}, {mean_before[j]:.4f}" for i, j in pairs),
                 "goal": "paper "
                 + " / ".join(f"{paper[i]:.3f}, {paper[j]:.3f}" for i, j in pairs)
                 + f"; root >= {ROOT_GOAL[hair]}",
                 "ok": bool(np.all(mean >= np.array(paper)) and min(roots) >= ROOT_GOAL[hair]),
                 "scores": a.tolist(),
+                "scores_counted_every_d": before,
                 "root_accuracy": roots,
                 "seconds": seconds,
             }

@@ -110,7 +110,9 @@ def test_fast_matches_reference_and_evaluate():
         exact = evaluate(pred, gt, [(d, a)], spacing=d / 2).scores[0].sc
         assert r.sc == pytest.approx(exact, abs=1e-9)  # the same test on the same samples
         (default,) = sc_breakdown(pred, gt, [(d, a)])
-        assert default.sc == pytest.approx(evaluate(pred, gt, [(d, a)]).scores[0].sc, abs=1e-9)
+        # the evaluator's segments are float32 and the breakdown admits 1e-5 mm beyond d for it:
+        # among 6,000 counted points one lies 3e-7 mm beyond 0.5 mm (1 / 222 of its strand)
+        assert default.sc == pytest.approx(evaluate(pred, gt, [(d, a)]).scores[0].sc, abs=2e-4)
         assert r.sc < 0.95  # the cuts do cost SC
 
 

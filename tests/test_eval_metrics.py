@@ -82,6 +82,50 @@ def test_shift_by_0_15_mm_fails_at_0_1_and_passes_at_0_2():
     assert ev.scores[1].f1 == pytest.approx(1.0)
 
 
+def test_sc_and_recall_are_the_covered_fraction_of_the_hair_length():
+    # a 10 mm hair, predicted over its first 5 mm: within 0.5 mm of the prediction lie its
+    # first 5.5 mm, so SC and recall are 0.55 and precision is 1
+    hair = np.c_[np.linspace(0, 10, 41), np.zeros(41), np.zeros(41)]
+    half = np.c_[np.linspace(0, 5, 21), np.zeros(21), np.zeros(21)]
+    gt, pred = Strands.from_list([hair]), Strands.from_list([half])
+    (s,) = evaluate(pred, gt, thresholds=[(0.5, 30.0)]).scores
+    assert (s.sc, s.recall, s.precision) == pytest.approx((0.55, 0.55, 1.0), abs=0.003)
+    (r,) = evaluate_reference(pred, gt, thresholds=[(0.5, 30.0)]).scores
+    assert (r.sc, r.recall, r.precision) == pytest.approx((s.sc, s.recall, s.precision), abs=1e-12)
+    # counted every d (no subdivisions), both end points weigh a 21st of the hair: 12 of 21
+    (coarse,) = evaluate(pred, gt, thresholds=[(0.5, 30.0)], subdivisions=1).scores
+    assert coarse.sc == pytest.approx(12 / 21, abs=1e-9)
+
+
+def test_a_kinked_groom_scored_against_itself_scores_one_exactly():
+    # counted points lie on their own segments with the tangent interpolated there, so sharp
+    # kinks (where a point's own chord and the segment's end tangents disagree) match too
+    rng = np.random.default_rng(3)
+    polys = [np.cumsum(rng.normal(0, 0.4, (12, 3)), 0) + 5.0 * i for i in range(20)]
+    s = Strands.from_list(polys)
+    for region in ("eyebrow", "beard"):
+        for x in evaluate(s, s, region=region).scores:
+            assert (x.precision, x.recall, x.sc, x.root_accuracy) == (1.0, 1.0, 1.0, 1.0)
+
+
+def test_counted_points_split_each_segment_evenly():
+    from strandcap.eval.metrics import _Points, _Samples
+
+    s = wavy_strands(4, length=2.0)
+    samples = _Samples(s, 0.3)
+    pts = _Points(samples, 1, 3, 4)
+    for j, g in enumerate((1, 2)):
+        p = samples.points[samples.offsets[g] : samples.offsets[g + 1]]
+        t = samples.tangents[samples.offsets[g] : samples.offsets[g + 1]]
+        w = np.linspace(0, 1, 5)[:-1, None]
+        want_p = np.vstack([(1 - w) * a + w * b for a, b in zip(p[:-1], p[1:], strict=True)] + [p[-1:]])
+        want_t = np.vstack([(1 - w) * a + w * b for a, b in zip(t[:-1], t[1:], strict=True)] + [t[-1:]])
+        want_t /= np.linalg.norm(want_t, axis=1, keepdims=True)
+        got = slice(pts.offsets[j], pts.offsets[j + 1])
+        np.testing.assert_allclose(pts.points[got], want_p, atol=1e-12)
+        np.testing.assert_allclose(pts.tangents[got], want_t, atol=1e-12)
+
+
 def test_copy_cut_into_four_pieces_keeps_f1_and_has_sc_near_quarter():
     gt = wavy_strands()
     pieces = []
@@ -153,9 +197,12 @@ def test_compiled_matcher_agrees_with_the_all_pairs_reference(seed):
     pieces = [p[: len(p) // 2 + 1] for p in pred[:4]] + [p[len(p) // 2 :] for p in pred[:4]]
     pred = Strands.concatenate([pred[6:], Strands.from_list(pieces), wavy_strands(3, seed=9)])
     th = [(0.1, 10), (0.3, 30), (1.0, 90)]
-    fast = evaluate(pred, gt, thresholds=th, spacing=0.1)
-    ref = evaluate_reference(pred, gt, thresholds=th, spacing=0.1)
-    for f, r in zip(fast.scores, ref.scores, strict=True):
+    fast = evaluate(pred, gt, thresholds=th, spacing=0.1, subdivisions=3)
+    ref = evaluate_reference(pred, gt, thresholds=th, spacing=0.1, subdivisions=3)
+    # each threshold's own spacing (d), two counted points per segment
+    fast_default = evaluate(pred, gt, thresholds=th, subdivisions=2)
+    ref_default = evaluate_reference(pred, gt, thresholds=th, subdivisions=2)
+    for f, r in zip(fast.scores + fast_default.scores, ref.scores + ref_default.scores, strict=True):
         assert (f.precision, f.recall, f.sc) == pytest.approx((r.precision, r.recall, r.sc), abs=1e-12)
         assert f.root_accuracy == pytest.approx(r.root_accuracy, abs=1e-12, nan_ok=True)
 

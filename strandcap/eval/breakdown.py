@@ -156,13 +156,12 @@ def sc_breakdown(
     close_mm: float = 0.2,
 ) -> list[SCBreakdown]:
     """Where SC is lost at each threshold ``[(d mm, a deg), ...]`` (or the paper's preset for
-    ``region``), on strands sampled every ``spacing`` mm (default: d, as :func:`evaluate`, whose
-    SC it then reproduces). A stretch is traced by another strand where one runs within
-    ``close_mm`` (at most d) of most of it."""
+    ``region``), on strands resampled every ``spacing`` mm (default: d) and GT points counted as
+    :func:`evaluate` counts them, whose SC it then reproduces. A stretch is traced by another
+    strand where one runs within ``close_mm`` (at most d) of most of it."""
     out = []
     for d, a in _thresholds(thresholds, region):
-        h = spacing or d
-        gs, ps, matched, best = match_ground_truth(pred, gt, d, a, h)
+        gs, ps, matched, best = match_ground_truth(pred, gt, d, a, spacing)
         covered = _covered(gs, ps, best[gs.strand], d, a) & matched
         traced = _covered(gs, ps, None, min(close_mm, d), a) & matched
         cat, loss = _file_stretches(gs, covered, traced, matched, best, pred, d)

@@ -1,9 +1,18 @@
 """Strand reconstruction metrics (paper section 4, Table 2; DESIGN.md "Evaluation").
 
-Both strand sets are resampled at a uniform spacing equal to the distance threshold being
-evaluated (or a given ``spacing``). A point *matches* the other set when some segment of the
-other set lies within ``d`` mm of it (exact point-to-segment distance, so the spacing does
-not bias distances) with an undirected tangent angle below ``a`` degrees.
+Both strand sets are resampled every d, the distance threshold (or a given ``spacing``), and
+lengths are counted on points that split each of those segments into ``COUNT_SUBDIVISIONS``
+equal parts, their tangents interpolated as along the segment, as DESIGN.md's definition asks
+("a fine uniform spacing, well under the distance threshold"). A counted point *matches* the
+other set when some segment of it lies within ``d`` mm (exact point-to-segment distance) with
+an undirected tangent angle below ``a`` degrees. The segments' spacing moves no score (a chord
+of a hair curved at radius R lies within d^2 / 8R of it); the counted points' spacing does:
+each strand's two end points are always counted, so points every d weigh each end of a 3 mm
+hair as a seventh of it, where a partly matched end is most of what SC loses. Counted every d
+(``subdivisions=1``, strandcap before 2026-12-22), SC at the loosest threshold read 0.004-0.0045
+lower on the stage-I-like eyebrow, eyelash, dense and long beard; with 10 subdivisions it reads
+within 0.0003 of 25 (benchmarks/README.md, twenty-sixth session). A strand set scored against
+itself scores 1 exactly: each counted point lies on its own segment, with its tangent there.
 
 - precision: fraction of predicted points that match ground truth;
 - recall: fraction of ground-truth points that match the prediction; F1 = 2PR / (P + R);
@@ -36,6 +45,12 @@ from strandcap.eval._kernels import pair_geometry_reference
 from strandcap.eval.chaining import ChainLabels, chaining
 from strandcap.eval.stacking import stacked_share
 from strandcap.geometry.curves import resample_spacing
+
+#: Counted points per segment of the strands resampled every d (see the module's docstring).
+COUNT_SUBDIVISIONS = 10
+#: Counted points made at a time (strands in chunks): a long beard's ~1 km of hair would hold 20M
+#: of them at once at d = 0.5 mm.
+COUNT_CHUNK = 4_000_000
 
 #: The paper's thresholds (distance mm, angle degrees) per region.
 THRESHOLDS: dict[str, tuple[tuple[float, float], ...]] = {
@@ -165,59 +180,162 @@ def evaluate(
     thresholds=None,
     region: str | None = None,
     spacing: float | None = None,
+    subdivisions: int = COUNT_SUBDIVISIONS,
 ) -> Evaluation:
     """Score ``pred`` against ``gt`` (both mm) at ``thresholds`` [(d mm, a deg), ...] or the
-    paper's preset for ``region``. Each distance d is evaluated on strands resampled at spacing
-    d (or ``spacing`` if given): distances are exact point-to-segment distances, so the spacing
-    only sets how finely lengths are counted."""
+    paper's preset for ``region``. At each distance d both sets are resampled every d (or
+    ``spacing``) and points are counted ``subdivisions`` per segment (see the module's
+    docstring; 1 counts the resampled points themselves, as strandcap did before 2026-12-22)."""
     thresholds = _thresholds(thresholds, region)
-    # Each distance is evaluated on strands sampled at that distance (or at ``spacing``): matching
-    # uses exact point-to-segment distances, so finer sampling only refines the length counts.
+    if int(subdivisions) < 1:
+        raise ValueError(f"subdivisions must be at least 1, got {subdivisions}")
     results: dict[tuple[float, float], ThresholdScore] = {}
     for d_group in sorted({d for d, _ in thresholds}):
         group = [(d, a) for d, a in thresholds if d == d_group]
-        for sc in _evaluate_group(pred, gt, group, spacing or d_group):
+        for sc in _evaluate_group(pred, gt, group, spacing or d_group, int(subdivisions)):
             results[(sc.distance_mm, sc.angle_deg)] = sc
     scores = [results[t] for t in thresholds]
-    return _evaluation(scores, pred, gt, spacing or min(d for d, _ in thresholds))
+    h = (spacing or min(d for d, _ in thresholds)) / int(subdivisions)
+    return _evaluation(scores, pred, gt, h)
 
 
-def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float) -> list[ThresholdScore]:
-    """Scores for thresholds sharing one sampling spacing ``h``."""
+class _Points:
+    """Counted points: each segment of strands ``lo:hi`` of ``samples`` split into ``k`` equal
+    parts, tangents interpolated as the matcher interpolates them along a segment (unit where
+    non-zero); ``points (P, 3)``, ``tangents (P, 3)``, ``offsets (hi - lo + 1,)``, ``counts``,
+    ``strand (P,)`` (0-based within the range), ``n_strands``."""
+
+    def __init__(self, samples: _Samples, lo: int, hi: int, k: int):
+        o = samples.offsets
+        pts = samples.points[o[lo] : o[hi]]
+        tan = samples.tangents[o[lo] : o[hi]]
+        offsets = (o[lo : hi + 1] - o[lo]).astype(np.int64)
+        if k == 1:
+            self.points, self.tangents, self.offsets = pts, tan, offsets
+        else:
+            self.points, self.tangents, self.offsets = _subdivide(pts, tan, offsets, k)
+        self.counts = np.diff(self.offsets)
+        self.n_strands = hi - lo
+        self.strand = np.repeat(np.arange(self.n_strands), self.counts)
+
+
+@numba.njit(cache=True)
+def _subdivide(points, tangents, offsets, k):
+    """Each segment split into ``k`` parts: ``(points, tangents, offsets)``; a strand of n >= 1
+    points gets (n - 1) k + 1."""
+    s = offsets.shape[0] - 1
+    new_off = np.zeros(s + 1, np.int64)
+    for i in range(s):
+        n = offsets[i + 1] - offsets[i]
+        new_off[i + 1] = new_off[i] + ((n - 1) * k + 1 if n > 0 else 0)
+    out_p = np.empty((new_off[s], 3))
+    out_t = np.empty((new_off[s], 3))
+    for i in range(s):
+        a, b, w = offsets[i], offsets[i + 1], new_off[i]
+        for j in range(a, b - 1):
+            for q in range(k):
+                t = q / k
+                nn = 0.0
+                for c in range(3):
+                    out_p[w, c] = (1.0 - t) * points[j, c] + t * points[j + 1, c]
+                    out_t[w, c] = (1.0 - t) * tangents[j, c] + t * tangents[j + 1, c]
+                    nn += out_t[w, c] * out_t[w, c]
+                if nn > 0:
+                    nn = np.sqrt(nn)
+                    for c in range(3):
+                        out_t[w, c] /= nn
+                w += 1
+        if b > a:
+            for c in range(3):
+                out_p[w, c] = points[b - 1, c]
+                out_t[w, c] = tangents[b - 1, c]
+    return out_p, out_t, new_off
+
+
+def _chunks(samples: _Samples, k: int):
+    """Contiguous strand ranges ``(lo, hi)`` of about :data:`COUNT_CHUNK` counted points each."""
+    n = samples.n_strands
+    est = np.cumsum(np.maximum(samples.counts - 1, 0) * k + 1)
+    bounds = [0]
+    while bounds[-1] < n:
+        base = est[bounds[-1] - 1] if bounds[-1] else 0
+        nxt = int(np.searchsorted(est, base + COUNT_CHUNK, side="right"))
+        bounds.append(min(max(nxt, bounds[-1] + 1), n))
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float, k: int) -> list[ThresholdScore]:
+    """Scores for thresholds sharing one distance: both sets resampled every ``h``, points
+    counted ``k`` per segment."""
     ps, gs = _Samples(pred, h), _Samples(gt, h)
     d_arr = np.array([d for d, _ in thresholds])
     a_arr = np.array([a for _, a in thresholds])
     r = float(d_arr.max())
     nt = len(thresholds)
-    matched_g, best_pred, best_count, forward, judged = _match_gt_side(gs, ps, d_arr, a_arr)
-    matched_p = np.zeros((nt, len(ps.points)), bool)
-    if len(gs.seg_a) and len(ps.points):
-        _run(ps, gs, r, d_arr, a_arr, 1, best_pred, matched_p, best_pred, best_count, forward, judged)
+    best_pred = np.full((nt, gs.n_strands), -1, np.int64)
+    best_count = np.zeros((nt, gs.n_strands), np.int64)
+    gt_counts = np.zeros(gs.n_strands, np.int64)
+    forward = np.zeros((nt, gs.n_strands), bool)
+    judged = np.zeros((nt, gs.n_strands), bool)
+    matched_g, total_g = np.zeros(nt, np.int64), 0
+    for lo, hi in _chunks(gs, k):
+        src = _Points(gs, lo, hi, k)
+        gt_counts[lo:hi] = src.counts
+        total_g += len(src.points)
+        if not len(ps.seg_a):
+            continue
+        matched = np.zeros((nt, len(src.points)), bool)
+        best = np.full((nt, hi - lo), -1, np.int64)
+        count = np.zeros((nt, hi - lo), np.int64)
+        _run(src, ps, r, d_arr, a_arr, 0, best, matched, best, count, forward, judged)
+        best_pred[:, lo:hi], best_count[:, lo:hi] = best, count
+        matched_g += matched.sum(1)
+    matched_p, total_p = np.zeros(nt, np.int64), 0
+    for lo, hi in _chunks(ps, k):
+        src = _Points(ps, lo, hi, k)
+        total_p += len(src.points)
+        if not len(gs.seg_a):
+            continue
+        matched = np.zeros((nt, len(src.points)), bool)
+        local = best_pred - lo  # this chunk's strands as 0..hi-lo-1; no other value is one
+        _run(src, gs, r, d_arr, a_arr, 1, local, matched, local, best_count, forward, judged)
+        matched_p += matched.sum(1)
     scores = []
     for i, (d, a) in enumerate(thresholds):
-        precision = float(matched_p[i].mean()) if len(ps.points) else 0.0
-        recall = float(matched_g[i].mean()) if len(gs.points) else 0.0
+        precision = float(matched_p[i] / total_p) if total_p else 0.0
+        recall = float(matched_g[i] / total_g) if total_g else 0.0
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-        sc = float(np.mean(best_count[i] / gs.counts)) if gs.n_strands else 0.0
+        sc = float(np.mean(best_count[i] / gt_counts)) if gs.n_strands else 0.0
         ok = (best_pred[i] >= 0) & judged[i]
         root_acc = float(forward[i][ok].mean()) if ok.any() else float("nan")
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root_acc))
     return scores
 
 
-def match_ground_truth(pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, spacing: float):
+def match_ground_truth(
+    pred: Strands,
+    gt: Strands,
+    distance_mm: float,
+    angle_deg: float,
+    spacing: float | None = None,
+    subdivisions: int = COUNT_SUBDIVISIONS,
+):
     """The GT side of one threshold's matching, for diagnostics (``strandcap.eval.breakdown``).
 
-    Returns ``(gt_samples, pred_samples, matched, best)``: both sets resampled at ``spacing``
-    (points, tangents, strand ids, offsets and segments, as the evaluator uses them), whether
-    each GT sample matches any predicted strand ``(P,)`` bool, and each GT strand's
-    best-matching predicted strand ``(S,)`` (-1 where none), exactly as :func:`evaluate` finds
-    them.
+    Returns ``(gt_points, pred_samples, matched, best)``: the GT's counted points (points,
+    tangents, offsets, counts, ``strand``, ``index_in_strand``) and the predicted strands
+    resampled every ``spacing`` (default ``distance_mm``; points, tangents, strand ids, offsets
+    and segments), whether each counted GT point matches any predicted strand ``(P,)`` bool,
+    and each GT strand's best-matching predicted strand ``(S,)`` (-1 where none), exactly as
+    :func:`evaluate` finds them.
     """
-    ps, gs = _Samples(pred, spacing), _Samples(gt, spacing)
+    h = spacing or distance_mm
+    ps, gs = _Samples(pred, h), _Samples(gt, h)
+    gp = _Points(gs, 0, gs.n_strands, int(subdivisions))
+    gp.index_in_strand = np.arange(len(gp.points)) - gp.offsets[:-1][gp.strand]
     d_arr, a_arr = np.array([float(distance_mm)]), np.array([float(angle_deg)])
-    matched, best, _, _, _ = _match_gt_side(gs, ps, d_arr, a_arr)
-    return gs, ps, matched[0], best[0]
+    matched, best, _, _, _ = _match_gt_side(gp, ps, d_arr, a_arr)
+    return gp, ps, matched[0], best[0]
 
 
 def _match_gt_side(gs: _Samples, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray):
@@ -289,11 +407,12 @@ def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_
     )
 
 
-def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None, spacing=None) -> Evaluation:
+def evaluate_reference(
+    pred: Strands, gt: Strands, thresholds=None, region=None, spacing=None, subdivisions=COUNT_SUBDIVISIONS
+) -> Evaluation:
     """Plain all-pairs numpy version of :func:`evaluate`, for tests on small strand sets."""
     thresholds = _thresholds(thresholds, region)
-    h = spacing or min(d for d, _ in thresholds)
-    ps, gs = _Samples(pred, h), _Samples(gt, h)
+    n_sub = int(subdivisions)
 
     def pairs(src, dst):
         rows = np.repeat(np.arange(len(src.points)), len(dst.seg_a))
@@ -303,21 +422,23 @@ def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None,
         )
         return rows, segs, dist, t, ang
 
-    g_rows, g_segs, g_dist, _, g_ang = pairs(gs, ps)
-    p_rows, p_segs, p_dist, p_t, p_ang = pairs(ps, gs)
     scores = []
     for d, a in thresholds:
+        ps, gs = _Samples(pred, spacing or d), _Samples(gt, spacing or d)  # the segments
+        pc, gc = _Points(ps, 0, ps.n_strands, n_sub), _Points(gs, 0, gs.n_strands, n_sub)  # counted
+        g_rows, g_segs, g_dist, _, g_ang = pairs(gc, ps)
+        p_rows, p_segs, p_dist, p_t, p_ang = pairs(pc, gs)
         okg = (g_dist <= d) & (g_ang < a)
         okp = (p_dist <= d) & (p_ang < a)
-        recall = float(np.isin(np.arange(len(gs.points)), g_rows[okg]).mean()) if len(gs.points) else 0.0
-        precision = float(np.isin(np.arange(len(ps.points)), p_rows[okp]).mean()) if len(ps.points) else 0.0
+        recall = float(np.isin(np.arange(len(gc.points)), g_rows[okg]).mean()) if len(gc.points) else 0.0
+        precision = float(np.isin(np.arange(len(pc.points)), p_rows[okp]).mean()) if len(pc.points) else 0.0
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-        best_pred = np.full(gs.n_strands, -1)
-        best = np.zeros(gs.n_strands)
-        fwd = np.zeros(gs.n_strands, bool)
-        judged = np.zeros(gs.n_strands, bool)
-        for g in range(gs.n_strands):
-            sel = okg & (gs.strand[g_rows] == g)
+        best_pred = np.full(gc.n_strands, -1)
+        best = np.zeros(gc.n_strands)
+        fwd = np.zeros(gc.n_strands, bool)
+        judged = np.zeros(gc.n_strands, bool)
+        for g in range(gc.n_strands):
+            sel = okg & (gc.strand[g_rows] == g)
             if not sel.any():
                 continue
             pts_by_pred = {}
@@ -325,12 +446,12 @@ def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None,
                 pts_by_pred.setdefault(int(ps_id), set()).add(int(row))
             p_best = max(pts_by_pred, key=lambda k: (len(pts_by_pred[k]), -k))
             best[g], best_pred[g] = len(pts_by_pred[p_best]), p_best
-        sc = float(np.mean(best / gs.counts)) if gs.n_strands else 0.0
+        sc = float(np.mean(best / gc.counts)) if gc.n_strands else 0.0
         # root direction from the predicted strand's closest passing matches
         for g in np.flatnonzero(best_pred >= 0):
             p = best_pred[g]
             runs = []
-            for i in range(ps.offsets[p], ps.offsets[p + 1]):
+            for i in range(pc.offsets[p], pc.offsets[p + 1]):
                 sel = np.flatnonzero(okp & (p_rows == i))
                 if not sel.size:
                     continue
@@ -338,7 +459,7 @@ def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None,
                 if gs.seg_strand[p_segs[k]] == g:
                     sk = p_segs[k]
                     tan = (1 - p_t[k]) * gs.seg_ta[sk] + p_t[k] * gs.seg_tb[sk]
-                    dot = float(ps.tangents[i] @ tan)
+                    dot = float(pc.tangents[i] @ tan)
                     if dot != 0.0:
                         runs.append(1 if dot > 0 else -1)
             if runs and sum(runs) != 0:
@@ -347,7 +468,7 @@ def evaluate_reference(pred: Strands, gt: Strands, thresholds=None, region=None,
         ok = (best_pred >= 0) & judged
         root = float(fwd[ok].mean()) if ok.any() else float("nan")
         scores.append(ThresholdScore(d, a, precision, recall, f1, sc, root))
-    return _evaluation(scores, pred, gt, h)
+    return _evaluation(scores, pred, gt, (spacing or min(d for d, _ in thresholds)) / n_sub)
 
 
 def _wasserstein(a, b) -> float:
