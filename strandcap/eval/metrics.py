@@ -338,10 +338,11 @@ def match_ground_truth(
     return gp, ps, matched[0], best[0]
 
 
-def _match_gt_side(gs: _Samples, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray):
-    """GT samples against predicted segments at thresholds ``(d_arr[i], a_arr[i])`` (``(T,)``
-    each): ``(matched (T, P), best strand (T, S), its matched count (T, S), root forward
-    (T, S), root judged (T, S))``, as :func:`evaluate` and :func:`match_ground_truth` share it."""
+def _match_gt_side(gs: _Points, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray):
+    """Counted GT points against predicted segments at thresholds ``(d_arr[i], a_arr[i])``
+    (``(T,)`` each), in one pass: ``(matched (T, P), best strand (T, S), its matched count
+    (T, S), root forward (T, S), root judged (T, S))`` for :func:`match_ground_truth`
+    (:func:`evaluate` makes the same pass chunk by chunk)."""
     nt = len(d_arr)
     matched = np.zeros((nt, len(gs.points)), bool)
     best = np.full((nt, gs.n_strands), -1, np.int64)
