@@ -35,6 +35,7 @@ compare it with.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -203,7 +204,8 @@ class _Points:
     """Counted points: each segment of strands ``lo:hi`` of ``samples`` split into ``k`` equal
     parts, tangents interpolated as the matcher interpolates them along a segment (unit where
     non-zero); ``points (P, 3)``, ``tangents (P, 3)``, ``offsets (hi - lo + 1,)``, ``counts``,
-    ``strand (P,)`` (0-based within the range), ``n_strands``."""
+    ``n_strands``; on demand (diagnostics, the reference) ``strand (P,)`` (0-based within the
+    range) and ``index_in_strand (P,)``."""
 
     def __init__(self, samples: _Samples, lo: int, hi: int, k: int):
         o = samples.offsets
@@ -216,7 +218,14 @@ class _Points:
             self.points, self.tangents, self.offsets = _subdivide(pts, tan, offsets, k)
         self.counts = np.diff(self.offsets)
         self.n_strands = hi - lo
-        self.strand = np.repeat(np.arange(self.n_strands), self.counts)
+
+    @cached_property
+    def strand(self) -> np.ndarray:
+        return np.repeat(np.arange(self.n_strands), self.counts)
+
+    @cached_property
+    def index_in_strand(self) -> np.ndarray:
+        return np.arange(len(self.points)) - self.offsets[:-1][self.strand]
 
 
 @numba.njit(cache=True)
@@ -332,7 +341,6 @@ def match_ground_truth(
     h = spacing or distance_mm
     ps, gs = _Samples(pred, h), _Samples(gt, h)
     gp = _Points(gs, 0, gs.n_strands, int(subdivisions))
-    gp.index_in_strand = np.arange(len(gp.points)) - gp.offsets[:-1][gp.strand]
     d_arr, a_arr = np.array([float(distance_mm)]), np.array([float(angle_deg)])
     matched, best, _, _, _ = _match_gt_side(gp, ps, d_arr, a_arr)
     return gp, ps, matched[0], best[0]
