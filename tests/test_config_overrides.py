@@ -9,7 +9,7 @@ from strandcap.config_overrides import apply_overrides
 from strandcap.core import Cameras, GaussianSet
 from strandcap.core.errors import StrandcapError
 from strandcap.pipeline import ReconstructConfig
-from strandcap.stages.tracing import TracingConfig, adapt_to_footprint, footprint_mm_per_px
+from strandcap.stages.tracing import StitchConfig, TracingConfig, adapt_to_footprint, footprint_mm_per_px
 from strandcap.stages.tracing.pipeline import COARSE_SIGMA_P_MM
 
 
@@ -89,6 +89,16 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
 
     assert cfg.smooth_config().sigma_mm == pytest.approx(0.45)  # one and a half Euler steps
     assert coarse.smooth.sigma_mm == pytest.approx(SMOOTH_PX * 0.3)
+
+
+def test_coarse_footprints_link_from_the_coarse_floor_not_the_fine_gap():
+    cfg = TracingConfig(region="beard", stitch=StitchConfig(link_mm=3.0, coarse_link_mm=2.0))
+    assert adapt_to_footprint(cfg, 0.1).stitch.link_mm == 3.0  # fine: the preset's gap
+    assert adapt_to_footprint(cfg, 0.16).stitch.link_mm == pytest.approx(2.0)  # floor, not 3
+    assert adapt_to_footprint(cfg, 0.3).stitch.link_mm == pytest.approx(3.0)  # 10 px
+    # without a floor of its own a preset's gap is the floor
+    plain = TracingConfig(region="beard", stitch=StitchConfig(link_mm=3.0))
+    assert adapt_to_footprint(plain, 0.16).stitch.link_mm == 3.0
 
 
 def test_setting_a_tracing_field_by_hand_turns_the_adaptation_off():

@@ -239,7 +239,8 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
 
     Stage I positions are only as sharp as a pixel: once a pixel spans several hairs
     (footprint above :data:`FINE_FOOTPRINT_MM`), the spatial scales grow with it (never below
-    the preset): tracing radius 1.7 px, stitch gap 10 px with end tangents over 3.4 px; the
+    the preset): tracing radius 1.7 px, stitch gap 10 px (never below the preset's
+    ``coarse_link_mm`` where it sets one) with end tangents over 3.4 px; the
     suppression cylinder is at least :data:`COARSE_CYLINDER_MM`;
     angular tolerances widen (tracing 35 deg, stitching 40 deg) and the needle test admits
     flatter Gaussians (erank 2.2). The mean-shift bandwidth grows to 0.7 px (search radius
@@ -292,7 +293,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
         ),
         stitch=dataclasses.replace(
             st,
-            link_mm=max(st.link_mm, 10.0 * f),
+            link_mm=max(st.coarse_link_mm or st.link_mm, 10.0 * f),
             junction_mm=0.0,
             tangent_mm=max(st.tangent_mm, 3.4 * f),
             angle_deg=max(st.angle_deg, 40.0),

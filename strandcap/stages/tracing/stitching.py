@@ -44,7 +44,14 @@ class StitchConfig:
             1.2 mm (the value before 2026-12-18) on stage-I-like input: long beard SC at
             1 mm / 90 deg 0.934 -> 0.938 (5,000 strands) and 0.898 -> 0.902 (33,500), dense
             beard 0.980 -> 0.981, mustache and stubble unchanged (bench_tracing; the paper
-            gives no value). Coarse footprints raise it further (``adapt_to_footprint``).
+            gives no value). Beards and mustaches link over 3 mm (``STITCH_PRESETS``).
+            Coarse footprints raise it further (``adapt_to_footprint``).
+        coarse_link_mm: the least gap linked at coarse pixel footprints, where
+            ``adapt_to_footprint`` links over ``max(coarse_link_mm, 10 px)``; 0 takes
+            ``link_mm``. It lets a region link further on resolved hairs than where a pixel
+            spans several: beards link over 3 mm at fine footprints but keep the 2 mm floor on
+            coarse ones, where 3 mm cost the 256-px beard demo F1 0.927 -> 0.917 at 0.5 mm
+            (fifteenth session).
         enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
             points lie (this fraction of them) within enclosed_mm of one longer strand, with
             tangents within enclosed_deg and in monotonic order along it. OverlapMerge's runs
@@ -135,6 +142,7 @@ class StitchConfig:
     """
 
     link_mm: float = 2.0
+    coarse_link_mm: float = 0.0
     angle_deg: float = 30.0
     link_lateral_mm: float = 0.1
     handover_lateral_mm: float = 0.0
@@ -170,11 +178,19 @@ class StitchConfig:
 #: Eyebrows link over 3 mm since the tracer's step shift limit (``TraceConfig.max_shift_mm``)
 #: ends a path at its hair's gap: stage-I-like eyebrow SC at 0.5 mm 0.962 -> 0.965 (4 mm: 0.966
 #: with F1 0.958 against 0.963 at 0.2 mm), with the 25 deg cone (see ``TRACE_PRESETS``).
+#: Beards and mustaches link over 3 mm too (the paper gives no value). Same traced strands, SC
+#: at 1 mm / 90 deg
+#: (twenty-sixth and twenty-seventh sessions, lengths counted finely): dense beard seeds 0-2
+#: 0.9907 / 0.9905 / 0.9901 -> 0.9915 / 0.9914 / 0.9910 (F1 at 0.5 mm 0.0002-0.0004 lower),
+#: long beard (5,000) 0.9428 -> 0.9465, mustache seeds 0-1 0.9942 / 0.9953 -> 0.9945 / 0.9954
+#: (F1 unchanged or higher), the real beard demo at 512 px 0.991 -> 0.993. Their floor at coarse
+#: footprints stays 2 mm (``coarse_link_mm``). Stubble keeps 2 mm: its hairs are 1-3 mm, and 3 mm
+#: changed none of its strands (seed 0).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0),
     "eyelash": StitchConfig(isolated_length_mm=1.0),
-    "beard": StitchConfig(),
-    "mustache": StitchConfig(),
+    "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
+    "mustache": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "stubble": StitchConfig(),
 }
 
