@@ -50,8 +50,10 @@ class StitchConfig:
             ``adapt_to_footprint`` links over ``max(coarse_link_mm, 10 px)``; 0 takes
             ``link_mm``. It lets a region link further on resolved hairs than where a pixel
             spans several: beards link over 3 mm at fine footprints but keep the 2 mm floor on
-            coarse ones, where 3 mm cost the 256-px beard demo F1 0.927 -> 0.917 at 0.5 mm
-            (fifteenth session).
+            coarse ones. There 3 mm is mixed: on the 256-px beard demo (0.22 mm pixels, a 2.2 mm
+            link with the floor) F1 / SC at 0.5 mm 0.936 / 0.809 -> 0.931 / 0.808, at 1 mm /
+            90 deg 0.992 / 0.969 -> 0.993 / 0.971, 802 -> 729 strands for 613 (twenty-seventh
+            session; in the fifteenth, with older stitching, F1 0.927 -> 0.917).
         enclosed_mm, enclosed_deg, enclosed_fraction: EnclosedPrune drops a strand whose
             points lie (this fraction of them) within enclosed_mm of one longer strand, with
             tangents within enclosed_deg and in monotonic order along it. OverlapMerge's runs
