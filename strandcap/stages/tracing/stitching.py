@@ -181,13 +181,12 @@ class StitchConfig:
 #: ends a path at its hair's gap: stage-I-like eyebrow SC at 0.5 mm 0.962 -> 0.965 (4 mm: 0.966
 #: with F1 0.958 against 0.963 at 0.2 mm), with the 25 deg cone (see ``TRACE_PRESETS``).
 #: Beards and mustaches link over 3 mm too (the paper gives no value). Same traced strands, SC
-#: at 1 mm / 90 deg
-#: (twenty-sixth and twenty-seventh sessions, lengths counted finely): dense beard seeds 0-2
-#: 0.9907 / 0.9905 / 0.9901 -> 0.9915 / 0.9914 / 0.9910 (F1 at 0.5 mm 0.0002-0.0004 lower),
-#: long beard (5,000) 0.9428 -> 0.9465, mustache seeds 0-1 0.9942 / 0.9953 -> 0.9945 / 0.9954
-#: (F1 unchanged or higher), the real beard demo at 512 px 0.991 -> 0.993. Their floor at coarse
-#: footprints stays 2 mm (``coarse_link_mm``). Stubble keeps 2 mm: its hairs are 1-3 mm, and 3 mm
-#: changed none of its strands (seed 0).
+#: at 1 mm / 90 deg (twenty-sixth and twenty-seventh sessions, lengths counted finely): dense
+#: beard seeds 0-2 0.9907 / 0.9905 / 0.9901 -> 0.9915 / 0.9914 / 0.9910 (F1 at 0.5 mm
+#: 0.0002-0.0004 lower), long beard (5,000) 0.9428 -> 0.9465, mustache seeds 0-1 0.9942 / 0.9953
+#: -> 0.9945 / 0.9954 (F1 unchanged or higher), the real beard demo at 512 px 0.991 -> 0.993.
+#: Their floor at coarse footprints stays 2 mm (``coarse_link_mm``). Stubble keeps 2 mm: its
+#: hairs are 1-3 mm, and 3 mm changed none of its strands (seed 0).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0),
     "eyelash": StitchConfig(isolated_length_mm=1.0),
