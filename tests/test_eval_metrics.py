@@ -207,6 +207,27 @@ def test_compiled_matcher_agrees_with_the_all_pairs_reference(seed):
         assert f.root_accuracy == pytest.approx(r.root_accuracy, abs=1e-12, nan_ok=True)
 
 
+def test_scoring_in_many_chunks_gives_the_scores_of_one(monkeypatch):
+    import strandcap.eval.metrics as metrics
+
+    rng = np.random.default_rng(3)
+    gt = wavy_strands(30, length=4.0, seed=3)
+    pred = gt.replace(points=gt.points + rng.normal(0, 0.08, gt.points.shape))
+    pred = Strands.concatenate([pred[5:].reverse(rng.random(25) < 0.3), wavy_strands(4, seed=8)])
+    th = [(0.1, 10), (0.3, 30), (1.0, 90)]
+    whole = evaluate(pred, gt, thresholds=th)
+    monkeypatch.setattr(metrics, "COUNT_CHUNK", 50)  # a few strands a chunk
+    assert len(metrics._chunks(metrics._Samples(gt, 0.1), metrics.COUNT_SUBDIVISIONS)) > 5
+    chunked = evaluate(pred, gt, thresholds=th)
+    for w, c in zip(whole.scores, chunked.scores, strict=True):
+        assert (w.precision, w.recall, w.sc, w.root_accuracy) == (
+            c.precision,
+            c.recall,
+            c.sc,
+            c.root_accuracy,
+        )
+
+
 def test_compiled_sample_arrays_match_polyline_reference():
     from strandcap.core import polyline
     from strandcap.eval.metrics import _Samples

@@ -287,19 +287,18 @@ def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float, k: int) ->
     forward = np.zeros((nt, gs.n_strands), bool)
     judged = np.zeros((nt, gs.n_strands), bool)
     matched_g, total_g = np.zeros(nt, np.int64), 0
+    # one grid per side, shared by all its chunks
+    pred_grid = _segment_grid(ps, r) if len(ps.seg_a) else None
     for lo, hi in _chunks(gs, k):
         src = _Points(gs, lo, hi, k)
         gt_counts[lo:hi] = src.counts
         total_g += len(src.points)
-        if not len(ps.seg_a):
-            continue
-        matched = np.zeros((nt, len(src.points)), bool)
-        best = np.full((nt, hi - lo), -1, np.int64)
-        count = np.zeros((nt, hi - lo), np.int64)
-        _run(src, ps, r, d_arr, a_arr, 0, best, matched, best, count, forward, judged)
-        best_pred[:, lo:hi], best_count[:, lo:hi] = best, count
+        matched, best_pred[:, lo:hi], best_count[:, lo:hi], _, _ = _match_gt_side(
+            src, ps, d_arr, a_arr, pred_grid
+        )
         matched_g += matched.sum(1)
     matched_p, total_p = np.zeros(nt, np.int64), 0
+    gt_grid = _segment_grid(gs, r) if len(gs.seg_a) else None
     for lo, hi in _chunks(ps, k):
         src = _Points(ps, lo, hi, k)
         total_p += len(src.points)
@@ -307,7 +306,7 @@ def _evaluate_group(pred: Strands, gt: Strands, thresholds, h: float, k: int) ->
             continue
         matched = np.zeros((nt, len(src.points)), bool)
         local = best_pred - lo  # this chunk's strands as 0..hi-lo-1; no other value is one
-        _run(src, gs, r, d_arr, a_arr, 1, local, matched, local, best_count, forward, judged)
+        _run(src, gt_grid, gs, r, d_arr, a_arr, 1, local, matched, local, best_count, forward, judged)
         matched_p += matched.sum(1)
     scores = []
     for i, (d, a) in enumerate(thresholds):
@@ -346,11 +345,12 @@ def match_ground_truth(
     return gp, ps, matched[0], best[0]
 
 
-def _match_gt_side(gs: _Points, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray):
+def _match_gt_side(gs: _Points, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarray, grid=None):
     """Counted GT points against predicted segments at thresholds ``(d_arr[i], a_arr[i])``
     (``(T,)`` each), in one pass: ``(matched (T, P), best strand (T, S), its matched count
-    (T, S), root forward (T, S), root judged (T, S))`` for :func:`match_ground_truth`
-    (:func:`evaluate` makes the same pass chunk by chunk)."""
+    (T, S), root forward (T, S), root judged (T, S))`` for :func:`match_ground_truth` and, chunk
+    by chunk, :func:`evaluate` (``grid``: ``ps``'s :func:`_segment_grid` at ``d_arr.max()``,
+    built here when None)."""
     nt = len(d_arr)
     matched = np.zeros((nt, len(gs.points)), bool)
     best = np.full((nt, gs.n_strands), -1, np.int64)
@@ -358,7 +358,9 @@ def _match_gt_side(gs: _Points, ps: _Samples, d_arr: np.ndarray, a_arr: np.ndarr
     forward = np.zeros((nt, gs.n_strands), bool)
     judged = np.zeros((nt, gs.n_strands), bool)
     if len(ps.seg_a) and len(gs.points):
-        _run(gs, ps, float(d_arr.max()), d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
+        r = float(d_arr.max())
+        grid = grid or _segment_grid(ps, r)
+        _run(gs, grid, ps, r, d_arr, a_arr, 0, best, matched, best, best_count, forward, judged)
     return matched, best, best_count, forward, judged
 
 
@@ -398,9 +400,13 @@ def _check_float32_ids(samples) -> None:
         raise ValueError("evaluate supports at most 2^24 strands and 2^24 samples per strand")
 
 
-def _run(src, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_count, forward, judged):
+def _segment_grid(dst: _Samples, r: float) -> SegmentGrid:
+    """``dst``'s segments on a grid for queries within ``r`` mm."""
     _check_float32_ids(dst)
-    grid = SegmentGrid(dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, dst.seg_strand, dst.seg_index, r)
+    return SegmentGrid(dst.seg_a, dst.seg_b, dst.seg_ta, dst.seg_tb, dst.seg_strand, dst.seg_index, r)
+
+
+def _run(src, grid, dst, r, d_arr, a_arr, mode, best_pred, matched, best_strand, best_count, forward, judged):
     # visit source strands in the grid's cell order of their middle point (cache locality)
     mid = src.points[(src.offsets[:-1] + src.offsets[1:] - 1) // 2]
     ijk = np.clip(((mid - grid.origin) / grid.cell).astype(np.int64), 0, grid.dims - 1)
