@@ -118,6 +118,65 @@ def test_completion_snaps_paths_that_end_beside_the_skin_and_matches_the_referen
     np.testing.assert_allclose(q.closest(fast.roots).distance, 0.0, atol=1e-3)
 
 
+def _trusted_and(flying):
+    """Five grounded chin strands and the given flying ones (not grounded) on a sphere."""
+    mesh = uv_sphere(100.0, 48, 96)
+    q = MeshQuery(mesh)
+    trusted = snap_roots(Strands.from_list([chin_strand(a)[0] for a in (30, 32, 34, 36, 38)]), mesh, q, 1.0)
+    return mesh, q, Strands.concatenate([trusted, Strands.from_list(flying)])
+
+
+def test_a_flying_strand_given_its_root_at_the_wrong_end_is_completed_from_the_other():
+    """Step III.2 may pick the tip as the root; every trusted neighbour then runs against the
+    strand there, and completion grows it from its other end instead of dropping it."""
+    piece = chin_strand(34, lift=2.0)[0][::-1]  # 2 mm off the skin, root-first the wrong way
+    mesh, q, s = _trusted_and([piece])
+    out, dropped = complete_flying(s, mesh, q, CompletionConfig())
+    assert dropped == 0 and out.n_strands == 6 and out.grounded.all()
+    assert q.closest(out.roots[5:]).distance[0] < 1e-3
+    np.testing.assert_allclose(out.tips[5], piece[0], atol=1e-4)  # the old root is the tip now
+    assert 1.5 < np.linalg.norm(out.roots[5] - piece[-1]) < 4.0  # grown from the lower end
+    out, dropped = complete_flying(s, mesh, q, CompletionConfig(retry_reversed=False))
+    assert dropped == 1 and out.n_strands == 5
+
+
+def test_a_flying_strand_no_neighbour_completes_is_rooted_along_its_own_direction():
+    """With own_direction_mm, a strand that points at the skin from 1 mm above it, with no
+    trusted neighbour in reach, gets its root where its direction meets the skin."""
+    poly, skin = chin_strand(60, lift=1.0)  # far from the trusted strands at 30-38 deg
+    mesh, q, s = _trusted_and([poly])
+    assert complete_flying(s, mesh, q, CompletionConfig())[1] == 1
+    out, dropped = complete_flying(s, mesh, q, CompletionConfig(own_direction_mm=2.0))
+    ref, dropped_ref = complete_flying_reference(s, mesh, q, CompletionConfig(own_direction_mm=2.0))
+    assert dropped == dropped_ref == 0 and out.allclose(ref, atol=1e-6)
+    root = out.roots[5]
+    assert q.closest(root[None]).distance[0] < 1e-3
+    lead = poly[1] - poly[0]
+    back = (root - poly[0]) / np.linalg.norm(root - poly[0])
+    assert back @ -lead / np.linalg.norm(lead) > 0.999  # on the strand's own line
+    np.testing.assert_allclose(out.strand(5)[1:], poly, atol=1e-4)
+    assert complete_flying(s, mesh, q, CompletionConfig(own_direction_mm=0.5))[1] == 1  # beyond reach
+
+
+def test_completion_retries_match_the_per_step_reference():
+    """The fan's flying strands given both ways round and far from the skin: the reversed
+    retry and the own-direction roots agree between the fast and per-step versions."""
+    rng = np.random.default_rng(5)
+    mesh, q, s = _fan_on_sphere(rng)
+    flip = np.zeros(s.n_strands, bool)
+    flip[s.n_strands - 20 :] = True  # half the flying strands tip first
+    s = s.reverse(flip)
+    for cfg in (CompletionConfig(max_grow_mm=5.0), CompletionConfig(max_grow_mm=5.0, own_direction_mm=7.0)):
+        fast, dropped = complete_flying(s, mesh, q, cfg)
+        ref, dropped_ref = complete_flying_reference(s, mesh, q, cfg)
+        assert dropped == dropped_ref
+        assert fast.n_strands == ref.n_strands and fast.allclose(ref, atol=1e-3)
+        assert fast.grounded.all()
+        np.testing.assert_allclose(q.closest(fast.roots).distance, 0.0, atol=1e-3)
+    plain = complete_flying(s, mesh, q, CompletionConfig(max_grow_mm=5.0, retry_reversed=False))[1]
+    assert dropped < complete_flying(s, mesh, q, CompletionConfig(max_grow_mm=5.0))[1] < plain
+
+
 def _on_sphere(xy, lift=0.2):
     """Points over the front of a radius-100 sphere at frontal coordinates ``xy (n, 2)``."""
     xy = np.asarray(xy, np.float64)

@@ -38,6 +38,24 @@ class CompletionConfig:
             the default, drops it). The followed neighbour's root runs along a thin edge such
             as the lid margin, so its translated copy can pass beside the skin instead of into
             it; the eyelash preset uses 0.8 mm, its proximity radius.
+        retry_reversed: a flying strand that finds no aligned trusted neighbour at its root,
+            or whose grown path does not reach the skin, is grown once more from its other end
+            before it is dropped (beyond the paper, which drops it). Where every trusted
+            neighbour runs against the root chosen by step III.2, that choice is what failed:
+            the vote had few voters (a lash piece whose midpoint lies among the lashes' tips)
+            and the nearer-end fallback picked the tip, which curls back toward the lid. On the
+            four stage-I-like eyelash grooms of ``bench_tracing.py subjects`` the mean SC at
+            0.5 mm rose 0.9894 -> 0.9900 (F1 up at every threshold, root accuracy unchanged);
+            on the three dense beards 0.9913 -> 0.9915 at 1 mm, F1 up; eyebrows and the
+            5,000-hair long beard unchanged (twenty-eighth session). False: the paper's drop.
+        own_direction_mm: a flying strand that neither end could complete is rooted where its
+            own leaving direction, continued backwards from its root, meets the mesh within
+            this distance (0: off, the default, and the paper's drop). The eyelash preset uses
+            2 mm: a lash traced from 1-1.5 mm above the lid margin, where its root stretch had
+            no Gaussians, has neighbours whose translated copies pass beside the thin margin;
+            the lash itself points at it. Eyelash SC at 0.5 mm 0.9900 -> 0.9905 with
+            retry_reversed (seed 1: 0.9871 -> 0.9893, one 5.9 mm lash kept); on the dense
+            beards it added stray strands (F1 at 0.5 mm -0.0003), so beards keep it off.
         enabled: False keeps flying strands ungrounded instead of completing or dropping them.
     """
 
@@ -47,6 +65,8 @@ class CompletionConfig:
     reconnect_mm: float = 3.0
     reconnect_deg: float = 30.0
     snap_mm: float = 0.0
+    retry_reversed: bool = True
+    own_direction_mm: float = 0.0
     enabled: bool = True
 
 
@@ -311,13 +331,56 @@ def complete_flying(
     trusted strand's step vectors in reverse, translated to the flying root, for at most
     ``max_grow_mm`` of arc, then continue along the trusted root's direction with what is left
     of the budget; the first crossing of the mesh becomes the new root. Strands with no valid
-    neighbour, or that do not reach the skin within d_max, are dropped. Grounded strands come
-    first in the result, then the completed ones.
+    neighbour, or that do not reach the skin within d_max, are tried again from their other end
+    (``cfg.retry_reversed``), then rooted along their own direction (``cfg.own_direction_mm``);
+    the rest are dropped. Grounded strands come first in the result, then the completed ones.
     """
-    cfg = cfg or CompletionConfig()
+    return _complete(s, mesh, query, cfg or CompletionConfig(), direction_mm, _grow_fast)
+
+
+def _complete(s: Strands, mesh: HeadMesh, query: MeshQuery, cfg: CompletionConfig, direction_mm: float, grow):
+    """Reconnection, then ``grow(trusted, fly, mesh, query, cfg, direction_mm) -> (completed,
+    done (F,) bool)`` on the flying strands, their reversed retry and the own-direction roots."""
     done, trusted, fly = _reconnect_and_split(s, cfg, direction_mm)
     if done is not None:
         return done
+    out, ok = grow(trusted, fly, mesh, query, cfg, direction_mm)
+    parts, left = [trusted, out], fly[~ok]
+    if cfg.retry_reversed and left.n_strands:
+        out, ok = grow(trusted, left.reverse(), mesh, query, cfg, direction_mm)
+        parts.append(out)
+        left = left[~ok]
+    if cfg.own_direction_mm > 0 and left.n_strands:
+        out, ok = _root_along_own_direction(left, mesh, query, cfg.own_direction_mm, direction_mm)
+        parts.append(out)
+        left = left[~ok]
+    return Strands.concatenate(parts), int(left.n_strands)
+
+
+def _root_along_own_direction(
+    fly: Strands, mesh: HeadMesh, query: MeshQuery, reach_mm: float, direction_mm: float
+):
+    """``(rooted strands, done (F,) bool)``: each strand of ``fly`` whose leaving direction,
+    continued backwards from its root, meets the mesh within ``reach_mm`` gets that point as its
+    new root (one batched ray cast)."""
+    roots = fly.roots.astype(np.float64)
+    back = -leaving_directions(fly, direction_mm)[0]
+    t, face, bary = query.cast(roots, back)
+    done = np.isfinite(t) & (t <= reach_mm)
+    out = fly[np.flatnonzero(done)]
+    out = prepend_points(out, roots[done] + t[done, None] * back[done], np.ones(out.n_strands, np.int64))
+    return _set_roots(out, np.ones(out.n_strands, bool), face[done], bary[done], mesh), done
+
+
+def _grow_fast(
+    trusted: Strands,
+    fly: Strands,
+    mesh: HeadMesh,
+    query: MeshQuery,
+    cfg: CompletionConfig,
+    direction_mm: float,
+):
+    """The vectorised growing of :func:`complete_flying`: ``(completed strands, done (F,))``."""
     tp = trusted.points.astype(np.float64)
     tt = trusted.tangents().astype(np.float64)
     t_strand = polyline.strand_index(trusted.offsets)
@@ -391,7 +454,6 @@ def complete_flying(
     n_new = np.zeros(len(p0), np.int64)
     n_new[done] = first[done] + 1
     c_idx = np.flatnonzero(done)
-    n_flying = fly.n_strands
     fly = fly[c_idx]
     n_new = n_new[c_idx]
     path_start = np.cumsum(n_path) - n_path
@@ -401,7 +463,7 @@ def complete_flying(
     extra = np.where((rel == 0)[:, None], np.repeat(root, n_new, axis=0), padded[np.clip(src, 0, len(path))])
     out = prepend_points(fly, extra, n_new)
     out = _set_roots(out, np.ones(out.n_strands, bool), f_root, b_root, mesh)
-    return Strands.concatenate([trusted, out]), int(n_flying - done.sum())
+    return out, done
 
 
 def complete_flying_reference(
@@ -412,11 +474,19 @@ def complete_flying_reference(
     direction_mm: float = 1.0,
 ) -> tuple[Strands, int]:
     """Plain per-strand, per-step version of :func:`complete_flying`'s growing (for tests;
-    reconnection runs first, as there)."""
-    cfg = cfg or CompletionConfig()
-    done, trusted, fly = _reconnect_and_split(s, cfg, direction_mm)
-    if done is not None:
-        return done
+    reconnection, the reversed retry and the own-direction roots run as there)."""
+    return _complete(s, mesh, query, cfg or CompletionConfig(), direction_mm, _grow_reference)
+
+
+def _grow_reference(
+    trusted: Strands,
+    fly: Strands,
+    mesh: HeadMesh,
+    query: MeshQuery,
+    cfg: CompletionConfig,
+    direction_mm: float,
+):
+    """Per strand, per step: ``(completed strands, done (F,) bool)`` as :func:`_grow_fast`."""
     tp = trusted.points.astype(np.float64)
     tt = trusted.tangents().astype(np.float64)
     d0_all = leaving_directions(fly, direction_mm)[0]
@@ -461,9 +531,11 @@ def complete_flying_reference(
             continue
         pts = np.concatenate([[hit[0]], grown[::-1], fly.strand(i)])
         done.append((i, pts, hit[1], hit[2]))
+    ok = np.zeros(fly.n_strands, bool)
     if not done:
-        return trusted, fly.n_strands
+        return fly[np.flatnonzero(ok)], ok
     idx = np.array([d[0] for d in done])
+    ok[idx] = True
     out = fly[idx]
     n_new = np.array([len(d[1]) for d in done]) - out.counts
     extra = np.concatenate([d[1][:n] for d, n in zip(done, n_new, strict=True)])
@@ -471,4 +543,4 @@ def complete_flying_reference(
     face = np.array([d[2] for d in done], np.int64)
     bary = np.array([d[3] for d in done], np.float64)
     out = _set_roots(out, np.ones(out.n_strands, bool), face, bary, mesh)
-    return Strands.concatenate([trusted, out]), fly.n_strands - len(done)
+    return out, ok

@@ -36,7 +36,9 @@ class EyelashGroundingConfig:
         completion: step III.3 (search 2 mm, d_max 6 mm: lash pieces broken off their base sit
             up to a lash length from the lid; measured on the synthetic lashes, F1 at 0.2 mm
             0.959 with 1.5 / 3 mm, 0.965 with 2 / 6 mm; snap 0.8 mm, the proximity radius:
-            paths copied from a lash rooted on the lid margin's edge can pass beside it).
+            paths copied from a lash rooted on the lid margin's edge can pass beside it; and
+            a lash that still misses is rooted along its own direction within 2 mm,
+            ``CompletionConfig.own_direction_mm``).
         tips: tip continuation (``tips.py``), reaching 0.2 mm (twice the lashes' Euler step).
             On the synthetic lashes' stage-I-like input, SC at 0.1 / 0.2 / 0.5 mm 0.941 / 0.971
             / 0.988 -> 0.944 / 0.973 / 0.990 with F1 unchanged; with the beards' 0.3 mm F1 fell
@@ -48,7 +50,9 @@ class EyelashGroundingConfig:
     vote_radius_mm: float = 2.0
     vote_fraction: float = 0.6
     completion: CompletionConfig = field(
-        default_factory=lambda: CompletionConfig(search_mm=2.0, max_grow_mm=6.0, snap_mm=0.8)
+        default_factory=lambda: CompletionConfig(
+            search_mm=2.0, max_grow_mm=6.0, snap_mm=0.8, own_direction_mm=2.0
+        )
     )
     tips: TipConfig = field(default_factory=lambda: TipConfig(reach_mm=0.2))
 
