@@ -9,6 +9,7 @@ or ray query, and numpy index arithmetic for the ragged results.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -344,10 +345,11 @@ def _complete(s: Strands, mesh: HeadMesh, query: MeshQuery, cfg: CompletionConfi
     done, trusted, fly = _reconnect_and_split(s, cfg, direction_mm)
     if done is not None:
         return done
-    out, ok = grow(trusted, fly, mesh, query, cfg, direction_mm)
+    index = _Trusted(trusted)  # built once for both growing passes
+    out, ok = grow(index, fly, mesh, query, cfg, direction_mm)
     parts, left = [trusted, out], fly[~ok]
     if cfg.retry_reversed and left.n_strands:
-        out, ok = grow(trusted, left.reverse(), mesh, query, cfg, direction_mm)
+        out, ok = grow(index, left.reverse(), mesh, query, cfg, direction_mm)
         parts.append(out)
         left = left[~ok]
     if cfg.own_direction_mm > 0 and left.n_strands:
@@ -355,6 +357,39 @@ def _complete(s: Strands, mesh: HeadMesh, query: MeshQuery, cfg: CompletionConfi
         parts.append(out)
         left = left[~ok]
     return Strands.concatenate(parts), int(left.n_strands)
+
+
+class _Trusted:
+    """The trusted strands as completion reads them: ``points (P, 3)`` and ``tangents (P, 3)``
+    float64, per point its ``strand``, its strand's first point ``start`` and its arc length
+    ``arc`` (mm), and a KD-tree of the points, each computed on first use."""
+
+    def __init__(self, strands: Strands):
+        self.strands = strands
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        return self.strands.points.astype(np.float64)
+
+    @cached_property
+    def tangents(self) -> np.ndarray:
+        return self.strands.tangents().astype(np.float64)
+
+    @cached_property
+    def strand(self) -> np.ndarray:
+        return polyline.strand_index(self.strands.offsets)
+
+    @cached_property
+    def start(self) -> np.ndarray:
+        return self.strands.offsets[:-1][self.strand]
+
+    @cached_property
+    def arc(self) -> np.ndarray:
+        return polyline.cumulative_arc_length(self.strands.points, self.strands.offsets)
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        return cKDTree(self.points)
 
 
 def _root_along_own_direction(
@@ -373,7 +408,7 @@ def _root_along_own_direction(
 
 
 def _grow_fast(
-    trusted: Strands,
+    trusted: _Trusted,
     fly: Strands,
     mesh: HeadMesh,
     query: MeshQuery,
@@ -381,15 +416,17 @@ def _grow_fast(
     direction_mm: float,
 ):
     """The vectorised growing of :func:`complete_flying`: ``(completed strands, done (F,))``."""
-    tp = trusted.points.astype(np.float64)
-    tt = trusted.tangents().astype(np.float64)
-    t_strand = polyline.strand_index(trusted.offsets)
-    t_start = trusted.offsets[:-1][t_strand]
-    t_arc = polyline.cumulative_arc_length(trusted.points, trusted.offsets)
+    tp, tt, t_strand, t_start, t_arc = (
+        trusted.points,
+        trusted.tangents,
+        trusted.strand,
+        trusted.start,
+        trusted.arc,
+    )
     p0 = fly.roots.astype(np.float64)
     d0 = leaving_directions(fly, direction_mm)[0]
     k = min(cfg.neighbours, len(tp))
-    dist, idx = cKDTree(tp).query(p0, k=k, distance_upper_bound=cfg.search_mm, workers=-1)
+    dist, idx = trusted.tree.query(p0, k=k, distance_upper_bound=cfg.search_mm, workers=-1)
     dist, idx = dist.reshape(len(p0), k), idx.reshape(len(p0), k)
     valid = np.isfinite(dist)
     idx_c = np.where(valid, idx, 0)
@@ -479,7 +516,7 @@ def complete_flying_reference(
 
 
 def _grow_reference(
-    trusted: Strands,
+    trusted: _Trusted,
     fly: Strands,
     mesh: HeadMesh,
     query: MeshQuery,
@@ -487,8 +524,7 @@ def _grow_reference(
     direction_mm: float,
 ):
     """Per strand, per step: ``(completed strands, done (F,) bool)`` as :func:`_grow_fast`."""
-    tp = trusted.points.astype(np.float64)
-    tt = trusted.tangents().astype(np.float64)
+    tp, tt, offsets = trusted.points, trusted.tangents, trusted.strands.offsets
     d0_all = leaving_directions(fly, direction_mm)[0]
     done = []
     for i in range(fly.n_strands):
@@ -502,8 +538,8 @@ def _grow_reference(
         if cos.max() <= 0:
             continue
         kp = int(near[np.argmax(cos)])
-        j = int(np.searchsorted(trusted.offsets, kp, side="right") - 1)
-        start = int(trusted.offsets[j])
+        j = int(np.searchsorted(offsets, kp, side="right") - 1)
+        start = int(offsets[j])
         grown, p, budget, m, hit = [], p0, cfg.max_grow_mm, kp, None
         while m > start:  # reverse steps of the trusted strand, translated to p0
             step = tp[m - 1] - tp[m]
