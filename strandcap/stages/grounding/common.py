@@ -416,13 +416,8 @@ def _grow_fast(
     direction_mm: float,
 ):
     """The vectorised growing of :func:`complete_flying`: ``(completed strands, done (F,))``."""
-    tp, tt, t_strand, t_start, t_arc = (
-        trusted.points,
-        trusted.tangents,
-        trusted.strand,
-        trusted.start,
-        trusted.arc,
-    )
+    tp, tt, t_arc = trusted.points, trusted.tangents, trusted.arc
+    t_strand, t_start = trusted.strand, trusted.start
     p0 = fly.roots.astype(np.float64)
     d0 = leaving_directions(fly, direction_mm)[0]
     k = min(cfg.neighbours, len(tp))
