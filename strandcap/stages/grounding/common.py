@@ -49,9 +49,10 @@ class CompletionConfig:
             0.5 mm rose 0.9894 -> 0.9900 (F1 up at every threshold, root accuracy unchanged);
             on the three dense beards 0.9913 -> 0.9915 at 1 mm, F1 up; eyebrows and the
             5,000-hair long beard unchanged (twenty-eighth session). False: the paper's drop.
-        own_direction_mm: a flying strand that neither end could complete is rooted where its
-            own leaving direction, continued backwards from its root, meets the mesh within
-            this distance (0: off, the default, and the paper's drop). The eyelash preset uses
+        own_direction_mm: a flying strand that neither end could complete, with its root
+            within this distance of the mesh, is snapped as :func:`snap_roots` snaps: where its
+            own leaving direction, continued backwards, meets the mesh (0: off, the default,
+            and the paper's drop). The eyelash preset uses
             2 mm: a lash traced from 1-1.5 mm above the lid margin, where its root stretch had
             no Gaussians, has neighbours whose translated copies pass beside the thin margin;
             the lash itself points at it. Eyelash SC at 0.5 mm 0.9900 -> 0.9905 with
@@ -352,10 +353,10 @@ def _complete(s: Strands, mesh: HeadMesh, query: MeshQuery, cfg: CompletionConfi
         out, ok = grow(index, left.reverse(), mesh, query, cfg, direction_mm)
         parts.append(out)
         left = left[~ok]
-    if cfg.own_direction_mm > 0 and left.n_strands:
-        out, ok = _root_along_own_direction(left, mesh, query, cfg.own_direction_mm, direction_mm)
-        parts.append(out)
-        left = left[~ok]
+    if cfg.own_direction_mm > 0 and left.n_strands:  # step III.1's snap, reaching further
+        out = snap_roots(left, mesh, query, cfg.own_direction_mm, direction_mm)
+        parts.append(out[out.grounded])
+        left = left[~out.grounded]
     return Strands.concatenate(parts), int(left.n_strands)
 
 
@@ -390,21 +391,6 @@ class _Trusted:
     @cached_property
     def tree(self) -> cKDTree:
         return cKDTree(self.points)
-
-
-def _root_along_own_direction(
-    fly: Strands, mesh: HeadMesh, query: MeshQuery, reach_mm: float, direction_mm: float
-):
-    """``(rooted strands, done (F,) bool)``: each strand of ``fly`` whose leaving direction,
-    continued backwards from its root, meets the mesh within ``reach_mm`` gets that point as its
-    new root (one batched ray cast)."""
-    roots = fly.roots.astype(np.float64)
-    back = -leaving_directions(fly, direction_mm)[0]
-    t, face, bary = query.cast(roots, back)
-    done = np.isfinite(t) & (t <= reach_mm)
-    out = fly[np.flatnonzero(done)]
-    out = prepend_points(out, roots[done] + t[done, None] * back[done], np.ones(out.n_strands, np.int64))
-    return _set_roots(out, np.ones(out.n_strands, bool), face[done], bary[done], mesh), done
 
 
 def _grow_fast(
