@@ -87,6 +87,28 @@ def test_the_hand_over_test_leaves_two_hairs_end_to_end_unjoined_and_still_bridg
     assert tip_link_round(Strands.from_list([a, gap]), on)[1] == 1
 
 
+def test_tip_link_joins_a_sharp_corner_only_across_a_short_gap():
+    """A hair turns by 50 deg: its first piece ends at the origin along +x, the second starts
+    0.5 mm on, half-way round the turn (the gap's chord at 25 deg to each tangent), and runs
+    along the turned direction. 50 deg is past ``angle_deg`` (30): only the corner allowance
+    (60 deg across at most 1 mm) joins them, and not when the same bend spans a 2 mm gap."""
+    from strandcap.stages.tracing.stitching import tip_link_round
+
+    turn = np.radians(50.0)
+    first = np.c_[np.linspace(-3, 0, 11), np.zeros(11), np.zeros(11)]
+    chord = np.array([np.cos(turn / 2), np.sin(turn / 2), 0.0])
+    heading = np.array([np.cos(turn), np.sin(turn), 0.0])
+    corner = StitchConfig(link_mm=3.0, corner_deg=60.0, corner_mm=1.0)
+    for gap_mm, links_made in ((0.5, 1), (2.0, 0)):
+        second = gap_mm * chord + np.linspace(0, 3, 11)[:, None] * heading
+        s = Strands.from_list([first, second])
+        assert tip_link_round(s, StitchConfig(link_mm=3.0))[1] == 0  # 50 deg > 30 deg
+        out, links = tip_link_round(s, corner)
+        assert links == links_made and out.n_strands == 2 - links_made
+        if links_made:
+            assert out.arc_lengths()[0] == pytest.approx(3.0 + gap_mm + 3.0, rel=0.02)
+
+
 def test_enclosed_prune_drops_a_strand_lying_on_a_longer_one():
     from strandcap.stages.tracing.stitching import enclosed_prune
 

@@ -80,6 +80,15 @@ class StitchConfig:
             strands (later rounds only touch a handful and cost as much as the first; on the
             eyebrow demo 0.01 instead of 0.001 gave the same F1/SC in a third of the time).
         angle_deg: largest bend allowed across a link.
+        corner_deg: across a gap of at most ``corner_mm``, a link may bend by up to this
+            instead (strandcap's; at most ``angle_deg`` counts as off). A hair that turns
+            sharply, as a long beard's does where it lies down on the skin or the hair below,
+            leaves the tracer's cone at the corner: the path stops before it and the hair
+            beyond is traced as another strand, whose end lies about a step or two from this
+            one's at a bend of 35-90 deg. Over a short gap such a bend is the hair's own corner;
+            over a long one it is as likely a neighbour's end, and the points that fill the
+            gap lie off any hair. See ``STITCH_PRESETS`` for the values measured.
+        corner_mm: the longest gap that ``corner_deg`` applies across.
         link_lateral_mm: TipLink's score adds the two ends' mean lateral offset (the distance of
             each end from the other's tangent line) in units of this. Without it the score saw
             only gap length and bending, so across a hair's missing stretch the end of a
@@ -146,6 +155,8 @@ class StitchConfig:
     link_mm: float = 2.0
     coarse_link_mm: float = 0.0
     angle_deg: float = 30.0
+    corner_deg: float = 0.0
+    corner_mm: float = 1.0
     link_lateral_mm: float = 0.1
     handover_lateral_mm: float = 0.0
     handover_reach_mm: float = 1.2
@@ -187,9 +198,22 @@ class StitchConfig:
 #: -> 0.9945 / 0.9954 (F1 unchanged or higher), the real beard demo at 512 px 0.991 -> 0.993.
 #: Their floor at coarse footprints stays 2 mm (``coarse_link_mm``). Stubble keeps 2 mm: its
 #: hairs are 1-3 mm, and 3 mm changed none of its strands (seed 0).
+#: Eyelashes link across a sharp corner (``corner_deg`` 60 over at most 0.5 mm): a lash that
+#: kinks by 35-52 deg within its first 0.7 mm, where the lid pushes it out, was traced as a
+#: root stub and the rest, which TipLink's 30 deg refused to join. Same traced strands,
+#: the four stage-I-like lash grooms (means; twenty-ninth session): F1 / SC 0.9716 / 0.9509,
+#: 0.9911 / 0.9738, 0.9974 / 0.9905 -> 0.9726 / 0.9512, 0.9917 / 0.9745, 0.9975 / 0.9913
+#: (45 deg 0.9909 at 0.5 mm; 75 deg, or 0.7 mm, as 60 deg / 0.5 mm). The other presets leave it
+#: off. On the long beard (5,000 hairs), whose hairs bend sharply where they lie down,
+#: 60 deg over 1.5 mm raised SC 0.8763 / 0.9401 / 0.9465 -> 0.8836 / 0.9496 / 0.9559 with F1
+#: unchanged, but on the dense beard (three grooms) it cost F1 at 0.5 mm 0.9971 -> 0.9949 and
+#: SC at 1 mm / 90 deg 0.9915 -> 0.9912 (requiring both strands 4 mm long kept that loss and
+#: halved the long beard's gain), so beards keep it off: ``--set tracing.stitch.corner_deg=60
+#: --set tracing.stitch.corner_mm=1.5`` turns it on for a long beard. The eyebrow lost with it
+#: (60 deg / 0.5 mm: SC at 0.5 mm 0.9802 -> 0.9796).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0),
-    "eyelash": StitchConfig(isolated_length_mm=1.0),
+    "eyelash": StitchConfig(isolated_length_mm=1.0, corner_deg=60.0, corner_mm=0.5),
     "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "mustache": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "stubble": StitchConfig(),
@@ -306,9 +330,13 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     pos, out = strand_ends(s, cfg.tangent_mm)
     valid = np.repeat(multi, 2)
     idx = np.flatnonzero(valid)
-    a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, cfg.angle_deg)
+    widest = max(cfg.angle_deg, cfg.corner_deg)
+    a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, widest)
     a, b = idx[a], idx[b]
     keep = (a // 2) != (b // 2)
+    if widest > cfg.angle_deg:  # past angle_deg only across a short gap (a corner)
+        corner = np.linalg.norm(pos[b] - pos[a], axis=1) <= cfg.corner_mm
+        keep &= corner | _links_continue(pos, out, a, b, cfg.link_mm, np.cos(np.radians(cfg.angle_deg)))
     a, b = a[keep], b[keep]
     if not len(a):
         return s, 0
