@@ -206,11 +206,14 @@ class StitchConfig:
 #: (45 deg 0.9909 at 0.5 mm; 75 deg, or 0.7 mm, as 60 deg / 0.5 mm). The other presets leave it
 #: off. On the long beard (5,000 hairs), whose hairs bend sharply where they lie down,
 #: 60 deg over 1.5 mm raised SC 0.8763 / 0.9401 / 0.9465 -> 0.8836 / 0.9496 / 0.9559 with F1
-#: unchanged, but on the dense beard (three grooms) it cost F1 at 0.5 mm 0.9971 -> 0.9949 and
-#: SC at 1 mm / 90 deg 0.9915 -> 0.9912 (requiring both strands 4 mm long kept that loss and
-#: halved the long beard's gain), so beards keep it off: ``--set tracing.stitch.corner_deg=60
-#: --set tracing.stitch.corner_mm=1.5`` turns it on for a long beard. The eyebrow lost with it
-#: (60 deg / 0.5 mm: SC at 0.5 mm 0.9802 -> 0.9796).
+#: unchanged (the 33,500-hair long beard of ``bench_tracing.py scale``, through the CLI with
+#: ``--set``: 0.929 -> 0.932 at 1 mm / 90 deg). On the dense beard (three grooms) it cost F1 at
+#: 0.5 mm 0.9971 -> 0.9949 and SC at 1 mm / 90 deg 0.9915 -> 0.9912: most of its candidate
+#: pairs join two hairs' ends. Requiring both strands 4 mm long kept that loss; requiring the gap
+#: to run between the two ends' tangents (a planar bend) cut it to F1 0.9964 but halved the
+#: long beard's gain and cost the eyelash. So beards keep it off: ``--set
+#: tracing.stitch.corner_deg=60 --set tracing.stitch.corner_mm=1.5`` turns it on for a long
+#: beard. The eyebrow lost with it (60 deg / 0.5 mm: SC at 0.5 mm 0.9802 -> 0.9796).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0),
     "eyelash": StitchConfig(isolated_length_mm=1.0, corner_deg=60.0, corner_mm=0.5),
