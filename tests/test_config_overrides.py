@@ -81,6 +81,9 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     assert coarse.trace.bridge_mm == 0 and coarse.trace.lateral_sigma_mm == 0
     # so does junction clean-up, whose kinks are there the directions' scatter
     assert cfg.stitch_config().junction_mm > 0 and coarse.stitch.junction_mm == 0
+    # ... and the eyelash's corner links, measured at fine pixels only
+    lash = TracingConfig(region="eyelash")
+    assert lash.stitch_config().corner_deg > 0 and adapt_to_footprint(lash, 0.3).stitch.corner_deg == 0
     # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
     assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
     assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)
