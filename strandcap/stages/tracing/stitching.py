@@ -333,13 +333,13 @@ def tip_link_round(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     pos, out = strand_ends(s, cfg.tangent_mm)
     valid = np.repeat(multi, 2)
     idx = np.flatnonzero(valid)
-    widest = max(cfg.angle_deg, cfg.corner_deg)
-    a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, widest)
+    a, b = link_candidates(pos[idx], out[idx], cfg.link_mm, cfg.angle_deg)
+    if cfg.corner_deg > cfg.angle_deg and cfg.corner_mm > 0:  # and sharper bends over short gaps
+        ca, cb = link_candidates(pos[idx], out[idx], min(cfg.corner_mm, cfg.link_mm), cfg.corner_deg)
+        pair = np.unique(np.r_[a * len(idx) + b, ca * len(idx) + cb])
+        a, b = pair // len(idx), pair % len(idx)
     a, b = idx[a], idx[b]
     keep = (a // 2) != (b // 2)
-    if widest > cfg.angle_deg:  # past angle_deg only across a short gap (a corner)
-        corner = np.linalg.norm(pos[b] - pos[a], axis=1) <= cfg.corner_mm
-        keep &= corner | _links_continue(pos, out, a, b, cfg.link_mm, np.cos(np.radians(cfg.angle_deg)))
     a, b = a[keep], b[keep]
     if not len(a):
         return s, 0
