@@ -237,6 +237,30 @@ def test_junction_cleanup_leaves_a_straight_strand_and_a_crossing_end_alone():
     assert n == 0
 
 
+def test_junction_cleanup_reaches_a_kink_ahead_of_an_end_that_stops_short():
+    """As above, but B (H's first half) stops 1.5 mm short of the junction, pointing at it:
+    outside the 0.3 mm ball, so only the look ahead along B's line re-pairs; not when the
+    junction lies 0.4 mm beside that line."""
+    from strandcap.stages.tracing.stitching import junction_cleanup
+
+    k_start = np.array([5.0, 0.0, 0.0]) - 5.0 * np.array([np.cos(np.radians(20)), np.sin(np.radians(20)), 0])
+    a = np.concatenate([_line(k_start, [5, 0, 0]), _line([5, 0, 0], [10, 0, 0])[1:]])
+    b = _line([0, 0.05, 0], [3.5, 0.05, 0])
+    s, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig())
+    assert n == 0
+    s, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig(junction_ahead_mm=2.5))
+    assert n == 1 and s.n_strands == 2
+    h = s[int(np.argmax([p[:, 0].max() - p[:, 0].min() for p in s]))].strand(0)
+    assert abs(h[:, 0].min()) < 1e-6 and abs(h[:, 0].max() - 10) < 1e-6  # B runs on to H's tip
+    assert np.abs(h[:, 1]).max() < 0.06
+    assert sorted(s.arc_lengths()) == pytest.approx([5.0, 10.0], abs=0.06)
+    beside = _line([0, 0.4, 0], [3.5, 0.4, 0])
+    _, n = junction_cleanup(Strands.from_list([a, beside]), StitchConfig(junction_ahead_mm=2.5))
+    assert n == 0
+    _, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig(junction_ahead_mm=1.0))
+    assert n == 0  # the junction is 1.5 mm ahead
+
+
 def test_junction_candidates_match_all_pairs():
     from strandcap.stages.tracing.stitching import junction_candidates, junction_candidates_reference
 

@@ -296,6 +296,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             st,
             link_mm=max(st.coarse_link_mm or st.link_mm, 10.0 * f),
             junction_mm=0.0,
+            junction_ahead_mm=0.0,
             corner_deg=0.0,
             tangent_mm=max(st.tangent_mm, 3.4 * f),
             angle_deg=max(st.angle_deg, 40.0),

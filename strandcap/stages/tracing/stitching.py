@@ -131,6 +131,15 @@ class StitchConfig:
             over this length.
         junction_angle_deg: largest turn from B's end into the piece it takes.
         junction_gain_deg: A's own turn at j must exceed B's turn by at least this much.
+        junction_ahead_mm: B's end also meets an interior point j of A that lies ahead of it,
+            up to this far along its outward tangent and within ``junction_ahead_lateral_mm``
+            of that line; the same kink and turn tests decide, and the gap is filled as a link
+            fills it (strandcap's; 0: only the ``junction_mm`` ball). Where two brow hairs merge
+            at a shallow angle, the path on one often goes on along the other, while the other
+            hair's own strand stops 0.3-1.5 mm short of the merge, pointing at it, outside the
+            ball. See ``STITCH_PRESETS`` for the values measured.
+        junction_ahead_lateral_mm: how far beside the end's outward line j may lie (strandcap's;
+            0.1 mm, measured at ``STITCH_PRESETS``).
         swap_mm: crossing swap (strandcap's, after the rounds): where two strands touch
             (a point of one within this of the other's line) away from their ends, their
             pieces beyond the contact are exchanged when that continues each strand more
@@ -174,6 +183,8 @@ class StitchConfig:
     junction_window_mm: float = 1.5
     junction_angle_deg: float = 15.0
     junction_gain_deg: float = 8.0
+    junction_ahead_mm: float = 0.0
+    junction_ahead_lateral_mm: float = 0.1
     swap_mm: float = 0.06
     swap_window_mm: float = 2.0
     swap_gain_deg: float = 5.0
@@ -214,8 +225,20 @@ class StitchConfig:
 #: long beard's gain and cost the eyelash. So beards keep it off: ``--set
 #: tracing.stitch.corner_deg=60 --set tracing.stitch.corner_mm=1.5`` turns it on for a long
 #: beard. The eyebrow lost with it (60 deg / 0.5 mm: SC at 0.5 mm 0.9802 -> 0.9796).
+#: Eyebrows look 2.5 mm ahead of an end for a junction (``junction_ahead_mm``, within 0.1 mm
+#: of its line). The five stage-I-like brow grooms (means, thirtieth session), F1 / SC at the
+#: three thresholds: off 0.9307 / 0.8336, 0.9835 / 0.9051, 0.9987 / 0.9802; 0.1 mm beside
+#: the line 0.9307 / 0.8357, 0.9835 / 0.9068, 0.9987 / 0.9809 (0.05 mm: SC 0.8345 / 0.9059 /
+#: 0.9807; 0.15 mm: 0.8366 / 0.9073 / 0.9811 at F1 0.9304 / 0.9834 / 0.9987). On strandcap's
+#: own stage I output (two runs of the eyebrow demo, ``bench_footprint.py --arm``), SC off ->
+#: 0.1 mm: 0.701 / 0.821 / 0.953 -> 0.703 / 0.821 / 0.953 and 0.693 / 0.811 / 0.955 -> 0.696 /
+#: 0.814 / 0.956, where 0.15 mm lost at the tighter thresholds on the first (0.699 / 0.817).
+#: Elsewhere it was mixed, so it stays off (0.15 mm, 2.5 mm
+#: ahead): dense beard (three grooms) SC 0.9532 / 0.9900 / 0.9915 -> 0.9546 / 0.9904 / 0.9918
+#: at an unchanged F1, but the long beard (5,000 hairs) 0.9465 -> 0.9458 (F1 at 0.5 mm 0.9945
+#: -> 0.9938) and the eyelash 0.9913 -> 0.9911.
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(link_mm=3.0),
+    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5),
     "eyelash": StitchConfig(isolated_length_mm=1.0, corner_deg=60.0, corner_mm=0.5),
     "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "mustache": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
@@ -807,9 +830,16 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(cand):
         return s, 0
     pos, out = strand_ends(s, cfg.junction_window_mm)
-    e, j = junction_candidates(pos, pts[cand], cfg.junction_mm)
+    reach = max(cfg.junction_mm, cfg.junction_ahead_mm)
+    e, j = junction_candidates(pos, pts[cand], reach)
     j = cand[j]
     keep = (sid[j] != e // 2) & np.repeat(length >= cfg.junction_window_mm, 2)[e]
+    if reach > cfg.junction_mm:  # beyond the ball, only points ahead of the end, near its line
+        gap = pts[j] - pos[e]
+        dist2 = np.sum(gap * gap, 1)
+        along = np.sum(gap * out[e], 1)
+        ahead = (along >= 0) & (dist2 - along * along <= cfg.junction_ahead_lateral_mm**2)
+        keep &= (dist2 <= cfg.junction_mm**2) | ahead
     e, j = e[keep], j[keep]
     if not len(e):
         return s, 0
