@@ -84,6 +84,10 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     # ... and the eyelash's corner links, measured at fine pixels only
     lash = TracingConfig(region="eyelash")
     assert lash.stitch_config().corner_deg > 0 and adapt_to_footprint(lash, 0.3).stitch.corner_deg == 0
+    # ... as are the brows' look ahead for junctions and their wider crossing swap
+    assert cfg.stitch_config().junction_ahead_mm > 0 and coarse.stitch.junction_ahead_mm == 0
+    assert cfg.stitch_config().swap_mm > StitchConfig.swap_mm
+    assert coarse.stitch.swap_mm == StitchConfig.swap_mm
     # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
     assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
     assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)

@@ -32,7 +32,7 @@ class TraceConfig:
         radius_mm: tau_r, neighbour radius around the predicted point (paper gives none;
             0.25 mm: below the spacing of neighbouring strands, above needle-centre noise).
         angle_deg: tau_a, neighbours must be within this of the current direction (chosen 25;
-            eyebrow preset 20).
+            eyebrow preset 20, eyelash 30).
         cylinder_mm: r_c, suppression cylinder radius around an accepted segment (chosen 0.12).
         parallel_deg: tau_sim, below this a candidate in the cylinder is redundant (chosen 20).
         min_crossing_mm: L_min, a crossing candidate survives if its look-ahead reaches this.
@@ -157,9 +157,12 @@ TRACE_PRESETS = {
     "beard": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    # eyelash tau_a 30 deg with stitching's narrower junction ball, wider swap and 35 deg links
+    # (``STITCH_PRESETS``, thirtieth session, where the figures are).
     "eyelash": TraceConfig(
         step_mm=0.1,
         radius_mm=0.12,
+        angle_deg=30.0,
         cylinder_mm=0.06,
         min_crossing_mm=0.5,
         min_strand_mm=0.4,

@@ -254,7 +254,9 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     eyebrow demo and 0.004 on the beard patch, whose directions scatter by about 14 deg).
     Junction clean-up in stitching is off too: it re-pairs strands where one kinks, and at such
     footprints the kinks are the directions' scatter (on the beard demo it cost SC 0.004-0.005);
-    so is TipLink's corner allowance (``StitchConfig.corner_deg``, measured at fine pixels only). The
+    so is TipLink's corner allowance (``StitchConfig.corner_deg``, measured at fine pixels only),
+    and the crossing swap reaches the default ``StitchConfig.swap_mm`` at most (the brows' and
+    lashes' wider swap was measured at fine pixels only). The
     grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
@@ -298,6 +300,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             junction_mm=0.0,
             junction_ahead_mm=0.0,
             corner_deg=0.0,
+            swap_mm=min(st.swap_mm, StitchConfig.swap_mm),
             tangent_mm=max(st.tangent_mm, 3.4 * f),
             angle_deg=max(st.angle_deg, 40.0),
         ),

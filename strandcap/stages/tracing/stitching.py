@@ -236,10 +236,40 @@ class StitchConfig:
 #: Elsewhere it was mixed, so it stays off (0.15 mm, 2.5 mm
 #: ahead): dense beard (three grooms) SC 0.9532 / 0.9900 / 0.9915 -> 0.9546 / 0.9904 / 0.9918
 #: at an unchanged F1, but the long beard (5,000 hairs) 0.9465 -> 0.9458 (F1 at 0.5 mm 0.9945
-#: -> 0.9938) and the eyelash 0.9913 -> 0.9911.
+#: -> 0.9938) and the eyelash 0.9913 -> 0.9911. Two more demo brows (``strandcap demo --seed
+#: 1`` / ``--seed 2``, 552 and 558 GT hairs), SC off -> on: 0.672 / 0.794 / 0.946 -> 0.677 /
+#: 0.799 / 0.950 and 0.666 / 0.793 / 0.952 -> 0.668 / 0.795 / 0.953.
+#: Eyebrows swap within 0.09 mm (``swap_mm``; 0.06 elsewhere but the eyelash). Five brow
+#: grooms SC 0.8357 / 0.9068 / 0.9809 -> 0.8362 / 0.9079 / 0.9811 (calibrated to stage I:
+#: 0.8271 / 0.9027 / 0.9800 -> 0.8272 / 0.9038 / 0.9804), F1 unchanged; the three demo
+#: brows (seeds 0, 1, 2) 0.696 / 0.814 / 0.956 -> 0.699 / 0.818 / 0.957, 0.677 / 0.799 /
+#: 0.950 -> 0.676 / 0.798 / 0.949, 0.668 / 0.795 / 0.953 -> 0.673 / 0.801 / 0.954. The beards
+#: keep 0.06: dense beard (three grooms) 0.9915 -> 0.9916, long beard (5,000) 0.9465 either.
+#: The tracer's tau_a at 15-17 deg gained on the five brow grooms (15 deg: SC 0.8427 /
+#: 0.9113 / 0.9817) but not on the demo brows (15 deg at 0.5 mm: 0.954, 0.947, 0.950 against
+#: 0.956, 0.950, 0.953), so the brows keep 20 deg.
+#: Eyelashes: junction ball 0.2 mm, crossing swap within 0.09 mm, links bending up to 35 deg,
+#: with the tracer's tau_a at 30 deg (``TRACE_PRESETS``); chosen on the four stage-I-like
+#: lash grooms of ``bench_tracing.py subjects`` (seeds 0-3; thirtieth session), F1 / SC at the
+#: three thresholds: 0.9726 / 0.9512, 0.9917 / 0.9745, 0.9975 / 0.9913 -> 0.9733 / 0.9536,
+#: 0.9921 / 0.9772, 0.9975 / 0.9922 (each alone: junction 0.2 mm SC 0.9916, swap 0.09 mm
+#: 0.9915, tau_a 30 deg 0.9915, links 35 deg 0.9914; junction 0.4 mm 0.9906). Checked on
+#: grooms it was not chosen on: seeds 4-11 0.9734 / 0.9498, 0.9911 / 0.9737, 0.9967 / 0.9905
+#: -> 0.9743 / 0.9521, 0.9917 / 0.9756, 0.9967 / 0.9908; seeds 0-7 calibrated to stage I
+#: (``bench_tracing.CALIBRATED``) 0.9705 / 0.9582, 0.9933 / 0.9834, 0.9981 / 0.9952 -> 0.9714 /
+#: 0.9597, 0.9938 / 0.9845, 0.9983 / 0.9954. The tracer's lateral weighting (0.03 mm)
+#: gained SC on the clean lash grooms (0.9922 -> 0.9930) but cost F1 on the calibrated ones
+#: (0.9714 -> 0.9668 at 0.1 mm), so lashes keep it off.
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5),
-    "eyelash": StitchConfig(isolated_length_mm=1.0, corner_deg=60.0, corner_mm=0.5),
+    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
+    "eyelash": StitchConfig(
+        isolated_length_mm=1.0,
+        corner_deg=60.0,
+        corner_mm=0.5,
+        angle_deg=35.0,
+        junction_mm=0.2,
+        swap_mm=0.09,
+    ),
     "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "mustache": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "stubble": StitchConfig(),
