@@ -233,12 +233,12 @@ class StitchConfig:
 #: own stage I output (two runs of the eyebrow demo, ``bench_footprint.py --arm``), SC off ->
 #: 0.1 mm: 0.701 / 0.821 / 0.953 -> 0.703 / 0.821 / 0.953 and 0.693 / 0.811 / 0.955 -> 0.696 /
 #: 0.814 / 0.956, where 0.15 mm lost at the tighter thresholds on the first (0.699 / 0.817).
-#: Elsewhere it was mixed, so it stays off (0.15 mm, 2.5 mm
-#: ahead): dense beard (three grooms) SC 0.9532 / 0.9900 / 0.9915 -> 0.9546 / 0.9904 / 0.9918
-#: at an unchanged F1, but the long beard (5,000 hairs) 0.9465 -> 0.9458 (F1 at 0.5 mm 0.9945
-#: -> 0.9938) and the eyelash 0.9913 -> 0.9911. Two more demo brows (``strandcap demo --seed
-#: 1`` / ``--seed 2``, 552 and 558 GT hairs), SC off -> on: 0.672 / 0.794 / 0.946 -> 0.677 /
-#: 0.799 / 0.950 and 0.666 / 0.793 / 0.952 -> 0.668 / 0.795 / 0.953.
+#: Two more demo brows (``strandcap demo --seed 1`` / ``--seed 2``, 552 and 558 GT hairs), SC
+#: off -> on: 0.672 / 0.794 / 0.946 -> 0.677 / 0.799 / 0.950 and 0.666 / 0.793 / 0.952 ->
+#: 0.668 / 0.795 / 0.953. Elsewhere it was mixed (0.15 mm, 2.5 mm ahead), so it stays off:
+#: dense beard (three grooms) SC 0.9532 / 0.9900 / 0.9915 -> 0.9546 / 0.9904 / 0.9918 at an
+#: unchanged F1, but the long beard (5,000 hairs) 0.9465 -> 0.9458 (F1 at 0.5 mm 0.9945 ->
+#: 0.9938) and the eyelash 0.9913 -> 0.9911.
 #: Eyebrows swap within 0.09 mm (``swap_mm``; 0.06 elsewhere but the eyelash). Five brow
 #: grooms SC 0.8357 / 0.9068 / 0.9809 -> 0.8362 / 0.9079 / 0.9811 (calibrated to stage I:
 #: 0.8271 / 0.9027 / 0.9800 -> 0.8272 / 0.9038 / 0.9804), F1 unchanged; the three demo
