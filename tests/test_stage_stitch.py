@@ -275,6 +275,28 @@ def test_junction_candidates_match_all_pairs():
     assert pairs[0] == pairs[1]
 
 
+def test_junction_candidates_ahead_match_all_pairs():
+    from strandcap.stages.tracing.stitching import (
+        junction_candidates_ahead,
+        junction_candidates_ahead_reference,
+    )
+
+    rng = np.random.default_rng(6)
+    pos = rng.uniform(0, 4, (300, 3))
+    out = rng.normal(size=(300, 3))
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    points = rng.uniform(0, 4, (20000, 3))
+    points[:10] = pos[:10] + 1.7 * out[:10]  # on the line, inside the reach
+    points[10:20] = pos[10:20] + 2.6 * out[10:20]  # on the line, past it
+    for lateral in (0.1, 0.25):
+        got = junction_candidates_ahead(pos, out, points, 0.3, 2.5, lateral)
+        ref = junction_candidates_ahead_reference(pos, out, points, 0.3, 2.5, lateral)
+        assert len(ref[0]) > 1000
+        assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])  # sorted alike
+        found = set(zip(*(x.tolist() for x in got), strict=True))
+        assert {(i, i) for i in range(10)} <= found and not {(i, i) for i in range(10, 20)} & found
+
+
 def _straightness(p):
     """Largest distance of a polyline's points from the chord through its ends (mm)."""
     d = (p[-1] - p[0]) / np.linalg.norm(p[-1] - p[0])

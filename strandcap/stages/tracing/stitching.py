@@ -835,6 +835,53 @@ def junction_candidates_reference(pos, points, junction_mm) -> tuple[np.ndarray,
     return e.astype(np.int64), j.astype(np.int64)
 
 
+#: ball spacing along an end's line, in lateral reaches, for :func:`junction_candidates_ahead`
+#: (fewer, larger balls: fewer queries, more points each to test)
+AHEAD_STEP = 2.0
+
+
+def junction_candidates_ahead(
+    pos: np.ndarray,  # [E, 3] end positions
+    out: np.ndarray,  # [E, 3] unit outward tangents at the ends
+    points: np.ndarray,  # [P, 3] candidate junction points
+    junction_mm: float,
+    ahead_mm: float,
+    lateral_mm: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """All (end, point) pairs within ``junction_mm`` of the end, or ahead of it (along its
+    outward tangent) within ``ahead_mm`` of it and ``lateral_mm`` of that line, sorted by (end,
+    point). The capped cylinder ahead is covered by balls of radius ``hypot(lateral, h / 2)``
+    every ``h <= AHEAD_STEP * lateral_mm`` along the line, so each query stays small where one
+    ball of ``ahead_mm`` would hold thousands of a dense brow's points."""
+    if not len(pos) or not len(points):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    tree = cKDTree(points)
+    e, j = ball_pairs(tree, pos, junction_mm)
+    if ahead_mm > junction_mm and lateral_mm > 0:
+        k = int(np.ceil(ahead_mm / (AHEAD_STEP * lateral_mm))) + 1
+        t = np.linspace(0.0, ahead_mm, k)
+        centres = (pos[:, None, :] + t[None, :, None] * out[:, None, :]).reshape(-1, 3)
+        rows, hit = ball_pairs(tree, centres, float(np.hypot(lateral_mm, 0.5 * (t[1] - t[0]))))
+        end = rows // k
+        gap = points[hit] - pos[end]
+        dist2 = np.sum(gap * gap, 1)
+        along = np.sum(gap * out[end], 1)
+        ok = (along >= 0) & (dist2 <= ahead_mm**2) & (dist2 - along * along <= lateral_mm**2)
+        e, j = np.concatenate([e, end[ok]]), np.concatenate([j, hit[ok]])
+    key = np.unique(e * len(points) + j)
+    return key // len(points), key % len(points)
+
+
+def junction_candidates_ahead_reference(pos, out, points, junction_mm, ahead_mm, lateral_mm):
+    """The plain all-pairs version :func:`junction_candidates_ahead` is tested against."""
+    gap = points[None, :, :] - pos[:, None, :]
+    dist2 = np.sum(gap * gap, 2)
+    along = np.einsum("epk,ek->ep", gap, out)
+    ahead = (along >= 0) & (dist2 <= ahead_mm**2) & (dist2 - along * along <= lateral_mm**2)
+    e, j = np.nonzero((dist2 <= junction_mm**2) | ahead)
+    return e.astype(np.int64), j.astype(np.int64)
+
+
 def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     """One round of junction clean-up (see :class:`StitchConfig` ``junction_*``): ``(strands,
     number of junctions re-paired)``. Each strand takes part in at most one re-pairing per
@@ -860,16 +907,14 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(cand):
         return s, 0
     pos, out = strand_ends(s, cfg.junction_window_mm)
-    reach = max(cfg.junction_mm, cfg.junction_ahead_mm)
-    e, j = junction_candidates(pos, pts[cand], reach)
+    if cfg.junction_ahead_mm > cfg.junction_mm:  # beyond the ball, only ahead of the end
+        e, j = junction_candidates_ahead(
+            pos, out, pts[cand], cfg.junction_mm, cfg.junction_ahead_mm, cfg.junction_ahead_lateral_mm
+        )
+    else:
+        e, j = junction_candidates(pos, pts[cand], cfg.junction_mm)
     j = cand[j]
     keep = (sid[j] != e // 2) & np.repeat(length >= cfg.junction_window_mm, 2)[e]
-    if reach > cfg.junction_mm:  # beyond the ball, only points ahead of the end, near its line
-        gap = pts[j] - pos[e]
-        dist2 = np.sum(gap * gap, 1)
-        along = np.sum(gap * out[e], 1)
-        ahead = (along >= 0) & (dist2 - along * along <= cfg.junction_ahead_lateral_mm**2)
-        keep &= (dist2 <= cfg.junction_mm**2) | ahead
     e, j = e[keep], j[keep]
     if not len(e):
         return s, 0
