@@ -4,7 +4,7 @@ Gaussians' own axes, and adapted with the directions triangulated from the run's
 maps (step II.0, `strandcap.stages.tracing.reorient`; what `reconstruct` does).
 
     .venv/bin/python benchmarks/bench_footprint.py RUN CAPTURE [--region eyebrow] [--ablations] \
-        [--arm FIELD=VALUE ...]
+        [--arm FIELD=VALUE ...] [--also RUN CAPTURE ...]
 
 RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply is traced again
 both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
@@ -12,6 +12,11 @@ both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
 Every arm ends with step II.4's smoothing, as ``reconstruct`` does (before 2026-12-18 it did
 not). The last row is stage I's support bound (``strandcap.eval.support``, within the larger of
 0.08 mm and the pixel footprint, as ``reconstruct`` records it).
+
+``--also RUN CAPTURE`` (repeatable) runs every arm on more stage I results too, each run's rows
+in turn, and ends with each arm's mean F1 / SC over the runs: one real capture's spread (a
+hair of 500 is 0.002 of SC) is as large as most arms' effects, so compare arms over several
+(e.g. ``strandcap demo --seed 0/1/2``).
 
 ``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
 the maps' directions), on this real stage I output rather than on generated Gaussians: no
@@ -28,6 +33,8 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
@@ -106,6 +113,15 @@ def main() -> None:
         "stitch.link_lateral_mm=0 (repeatable; each is its own arm)",
     )
     ap.add_argument(
+        "--also",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("RUN", "CAPTURE"),
+        help="also run every arm on this stage I result (repeatable); ends with each arm's mean "
+        "over the runs",
+    )
+    ap.add_argument(
         "--chain-picture",
         type=Path,
         default=None,
@@ -114,12 +130,39 @@ def main() -> None:
         "red, and those strands cut at their hand-overs (strandcap.eval.chaining), from the first view",
     )
     a = ap.parse_args()
-    g = read_gaussians(a.run / "gaussians.ply")
-    gt = read_strands(a.capture / "gt_strands.npz")
-    cap = load_capture(a.capture, CaptureOptions(regions=(a.region,)))
+    runs = [(a.run, a.capture), *((Path(r), Path(c)) for r, c in a.also)]
+    rows, scores, meta = [], {}, []
+    for run, capture in runs:
+        label = f"{run}: " if len(runs) > 1 else ""
+        run_rows, run_scores, n, f = run_arms(
+            run, capture, a, chain_picture_path=a.chain_picture if run == a.run else None
+        )
+        rows += [{**r, "benchmark": label + r["benchmark"]} for r in run_rows]
+        for name, sc in run_scores.items():
+            scores.setdefault(name, []).append(sc)
+        meta.append({"run": str(run), "gaussians": n, "footprint_mm_per_px": f})
+        print(f"{run}: {n} Gaussians; pixel footprint {f:.3f} mm")
+    if len(runs) > 1:
+        for name, per_run in scores.items():
+            m = np.mean(per_run, 0)
+            rows.append(
+                {
+                    "benchmark": f"mean over {len(runs)} runs, {name}: F1/SC at the 3 thresholds",
+                    "value": " ".join(f"{m[i]:.4f}/{m[i + 1]:.4f}" for i in (0, 2, 4)),
+                }
+            )
+    report(f"footprint_{a.region}", rows, {"runs": meta})
+
+
+def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
+    """Every arm on one stage I result: its rows, each arm's F1 / SC [6], the Gaussian count
+    and the pixel footprint."""
+    g = read_gaussians(run / "gaussians.ply")
+    gt = read_strands(capture / "gt_strands.npz")
+    cap = load_capture(capture, CaptureOptions(regions=(a.region,)))
     q = MeshQuery(cap.mesh)
     f = footprint_mm_per_px(g, cap.cameras)
-    maps = [load_orientations(a.run / "orientation" / f"{v.name}.npz") for v in cap.views]
+    maps = [load_orientations(run / "orientation" / f"{v.name}.npz") for v in cap.views]
     evidence = OrientationEvidence.from_maps(
         cap,
         [(m.angle, m.confidence) for m in maps],
@@ -163,7 +206,7 @@ def main() -> None:
         elif a.region in ("beard", "mustache", "stubble"):
             g_abl = rp(g_full, beard=rp(g_full.beard, use_gravity=False))
             arms.append(("ablation: normal-only grounding", full, evidence, g_abl))
-    rows = []
+    rows, scores = [], {}
     for name, cfg, ev_in, gcfg in arms:
         t = time.perf_counter()
         traced = trace_gaussians(g, cap.mesh, cfg, q, evidence=ev_in)
@@ -171,8 +214,9 @@ def main() -> None:
         s = smooth_after_grounding(s, cfg)  # step II.4, as reconstruct runs it
         sec = time.perf_counter() - t
         ev = evaluate(s, gt, region=a.region)
-        if a.chain_picture is not None and name == "footprint-adapted, directions from the maps":
-            chain_picture(s, gt, cap, q, a.region, a.chain_picture)
+        if chain_picture_path is not None and name == "footprint-adapted, directions from the maps":
+            chain_picture(s, gt, cap, q, a.region, chain_picture_path)
+        scores[name] = [y for x in ev.scores for y in (x.f1, x.sc)]
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
         cells += "; P/R at the loosest " + f"{ev.scores[-1].precision:.3f}/{ev.scores[-1].recall:.3f}"
         cells += "; root accuracy " + "/".join(f"{x.root_accuracy:.3f}" for x in ev.scores)
@@ -188,12 +232,7 @@ def main() -> None:
         )
     bound = stage_one_support(g, gt, a.region, q, footprint_mm=f)
     rows.append({"benchmark": "stage I's support bound", "value": bound.summary(), "record": bound.to_dict()})
-    report(
-        f"footprint_{a.region}",
-        rows,
-        {"run": str(a.run), "gaussians": len(g), "footprint_mm_per_px": f},
-    )
-    print(f"{len(g)} Gaussians; pixel footprint {f:.3f} mm")
+    return rows, scores, len(g), f
 
 
 if __name__ == "__main__":
