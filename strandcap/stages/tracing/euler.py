@@ -158,7 +158,7 @@ TRACE_PRESETS = {
     "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     # eyelash tau_a 30 deg with stitching's narrower junction ball, wider swap and 35 deg links
-    # (``STITCH_PRESETS``, thirtieth session, where the figures are).
+    # (``STITCH_PRESETS``; figures in benchmarks/README.md, thirtieth session).
     "eyelash": TraceConfig(
         step_mm=0.1,
         radius_mm=0.12,

@@ -226,40 +226,19 @@ class StitchConfig:
 #: tracing.stitch.corner_deg=60 --set tracing.stitch.corner_mm=1.5`` turns it on for a long
 #: beard. The eyebrow lost with it (60 deg / 0.5 mm: SC at 0.5 mm 0.9802 -> 0.9796).
 #: Eyebrows look 2.5 mm ahead of an end for a junction (``junction_ahead_mm``, within 0.1 mm
-#: of its line). The five stage-I-like brow grooms (means, thirtieth session), F1 / SC at the
-#: three thresholds: off 0.9307 / 0.8336, 0.9835 / 0.9051, 0.9987 / 0.9802; 0.1 mm beside
-#: the line 0.9307 / 0.8357, 0.9835 / 0.9068, 0.9987 / 0.9809 (0.05 mm: SC 0.8345 / 0.9059 /
-#: 0.9807; 0.15 mm: 0.8366 / 0.9073 / 0.9811 at F1 0.9304 / 0.9834 / 0.9987). On strandcap's
-#: own stage I output (two runs of the eyebrow demo, ``bench_footprint.py --arm``), SC off ->
-#: 0.1 mm: 0.701 / 0.821 / 0.953 -> 0.703 / 0.821 / 0.953 and 0.693 / 0.811 / 0.955 -> 0.696 /
-#: 0.814 / 0.956, where 0.15 mm lost at the tighter thresholds on the first (0.699 / 0.817).
-#: Two more demo brows (``strandcap demo --seed 1`` / ``--seed 2``, 552 and 558 GT hairs), SC
-#: off -> on: 0.672 / 0.794 / 0.946 -> 0.677 / 0.799 / 0.950 and 0.666 / 0.793 / 0.952 ->
-#: 0.668 / 0.795 / 0.953. Elsewhere it was mixed (0.15 mm, 2.5 mm ahead), so it stays off:
-#: dense beard (three grooms) SC 0.9532 / 0.9900 / 0.9915 -> 0.9546 / 0.9904 / 0.9918 at an
-#: unchanged F1, but the long beard (5,000 hairs) 0.9465 -> 0.9458 (F1 at 0.5 mm 0.9945 ->
-#: 0.9938) and the eyelash 0.9913 -> 0.9911.
-#: Eyebrows swap within 0.09 mm (``swap_mm``; 0.06 elsewhere but the eyelash). Five brow
-#: grooms SC 0.8357 / 0.9068 / 0.9809 -> 0.8362 / 0.9079 / 0.9811 (calibrated to stage I:
-#: 0.8271 / 0.9027 / 0.9800 -> 0.8272 / 0.9038 / 0.9804), F1 unchanged; the three demo
-#: brows (seeds 0, 1, 2) 0.696 / 0.814 / 0.956 -> 0.699 / 0.818 / 0.957, 0.677 / 0.799 /
-#: 0.950 -> 0.676 / 0.798 / 0.949, 0.668 / 0.795 / 0.953 -> 0.673 / 0.801 / 0.954. The beards
-#: keep 0.06: dense beard (three grooms) 0.9915 -> 0.9916, long beard (5,000) 0.9465 either.
-#: The tracer's tau_a at 15-17 deg gained on the five brow grooms (15 deg: SC 0.8427 /
-#: 0.9113 / 0.9817) but not on the demo brows (15 deg at 0.5 mm: 0.954, 0.947, 0.950 against
-#: 0.956, 0.950, 0.953), so the brows keep 20 deg.
-#: Eyelashes: junction ball 0.2 mm, crossing swap within 0.09 mm, links bending up to 35 deg,
-#: with the tracer's tau_a at 30 deg (``TRACE_PRESETS``); chosen on the four stage-I-like
-#: lash grooms of ``bench_tracing.py subjects`` (seeds 0-3; thirtieth session), F1 / SC at the
-#: three thresholds: 0.9726 / 0.9512, 0.9917 / 0.9745, 0.9975 / 0.9913 -> 0.9733 / 0.9536,
-#: 0.9921 / 0.9772, 0.9975 / 0.9922 (each alone: junction 0.2 mm SC 0.9916, swap 0.09 mm
-#: 0.9915, tau_a 30 deg 0.9915, links 35 deg 0.9914; junction 0.4 mm 0.9906). Checked on
-#: grooms it was not chosen on: seeds 4-11 0.9734 / 0.9498, 0.9911 / 0.9737, 0.9967 / 0.9905
-#: -> 0.9743 / 0.9521, 0.9917 / 0.9756, 0.9967 / 0.9908; seeds 0-7 calibrated to stage I
-#: (``bench_tracing.CALIBRATED``) 0.9705 / 0.9582, 0.9933 / 0.9834, 0.9981 / 0.9952 -> 0.9714 /
-#: 0.9597, 0.9938 / 0.9845, 0.9983 / 0.9954. The tracer's lateral weighting (0.03 mm)
-#: gained SC on the clean lash grooms (0.9922 -> 0.9930) but cost F1 on the calibrated ones
-#: (0.9714 -> 0.9668 at 0.1 mm), so lashes keep it off.
+#: of its line) and swap within 0.09 mm (``swap_mm``). On the five stage-I-like brow grooms
+#: SC at 0.1 / 0.2 / 0.5 mm rose from 0.8336 / 0.9051 / 0.9802 to 0.8362 / 0.9079 / 0.9811 at
+#: an unchanged F1, and on the demo brows' own stage I output (four runs, three grooms) the
+#: look ahead gained at 0.1 mm on every run (0.15 mm beside the line gained more on the
+#: grooms but lost on a demo). The look ahead was mixed on the beards and the eyelash, and the
+#: wider swap changed nothing on the beards, so they keep 0 and 0.06 mm. A 15 deg tracer
+#: cone gained on the grooms but lost on every demo brow, so the brows keep 20 deg.
+#: Eyelashes: junction ball 0.2 mm, swap 0.09 mm, links bending up to 35 deg, and the tracer's
+#: tau_a at 30 deg (``TRACE_PRESETS``). Chosen on the four ``subjects`` lash grooms (SC at 0.5
+#: mm 0.9913 -> 0.9922) and checked on eight others (0.9905 -> 0.9908) and on eight calibrated
+#: to stage I (0.9952 -> 0.9954), F1 as high or higher. Lateral weighting gained on the clean
+#: grooms but cost F1 on the calibrated ones, so lashes keep it off. Every arm's figures:
+#: benchmarks/README.md, thirtieth session.
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
     "eyelash": StitchConfig(
