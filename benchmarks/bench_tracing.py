@@ -12,30 +12,30 @@
     .venv/bin/python benchmarks/bench_tracing.py face       # lashes, brows and a beard in one trace
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
-"Ours" row, with the strands' count and total length against the ground truth's (duplicates
-of one hair raise SC and precision alike, so read them with the length and the stacked share,
-the fraction of the length lying on another strand, ``strandcap.eval.stacking``). The ceiling rows run
+"Ours" row, with the strands' count and total length against the ground truth's (duplicates of one
+hair raise SC and precision alike, so read them with the length and the stacked share, the
+fraction of the length lying on another strand, ``strandcap.eval.stacking``). The ceiling rows run
 the same grooms from noise-free Gaussians (``NOISE_FREE``: every needle on its hair, no gaps,
-duplicates or outliers; a 5,000-strand long beard too): what stages II+III lose on the
-grooms' geometry alone. The scale rows run the CLI in a child process (its own peak RSS) on a
-beard of ~1M Gaussians and a long beard of ~4.2M, print per-step timings and score the long
-beard too. The calibrated rows (``CALIBRATED``) take the generator's two defects that differ
-most from strandcap's own stage I at the paper's pixel size and set them to what that stage I
-gives (benchmarks/README.md, sixteenth session): fewer missing stretches, noisier axes. Every
-quality row also gives stage I's support bound (``strandcap.eval.support``). The ablations end
-with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean difference and its
-standard error), on the default generator and on one whose fainter needles err more. The
-retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``). The
-chains rows give each groom's chained share (strands that run from one hair's end on along
+duplicates or outliers; a long beard of 5,000 strands and one of 33,500, the scale row's density,
+too): what stages II+III lose on the grooms' geometry alone. The scale rows run the CLI in a child
+process (its own peak RSS) on a beard of ~1M Gaussians and a long beard of ~4.2M, print per-step
+timings and score the long beard too. The calibrated rows (``CALIBRATED``) take the generator's
+two defects that differ most from strandcap's own stage I at the paper's pixel size and set them
+to what that stage I gives (benchmarks/README.md, sixteenth session): fewer missing stretches,
+noisier axes. Every quality row also gives stage I's support bound (``strandcap.eval.support``).
+The ablations end with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean
+difference and its standard error), on the default generator and on one whose fainter needles err
+more. The retrace rows run each groom with and without the tracer's retrace test (``retrace_mm``).
+The chains rows give each groom's chained share (strands that run from one hair's end on along
 another's, ``strandcap.eval.chaining``), the scores of the same strands cut at those hand-overs,
-and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the default groom
-generator, with hairs that slide along the skin (``slide=True``) and with hair-hair contact
-too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality rows over
-as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``: eyebrow 5,
-eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row. The face
-rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
-``region="auto"`` (each region's Gaussians with its preset), against each region traced alone
-and against one preset (the beard's) for all.
+and on the eyebrow shorter TipLink reaches. The generators rows run the quality rows on the
+default groom generator, with hairs that slide along the skin (``slide=True``) and with hair-hair
+contact too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality
+rows over as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``:
+eyebrow 5, eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
+The face rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
+``region="auto"`` (each region's Gaussians with its preset), against each region traced alone and
+against one preset (the beard's) for all.
 """
 
 from __future__ import annotations
@@ -747,6 +747,9 @@ def main():
     if "ceiling" in what:
         rows += [quality_row(gm, skin, q, NOISE_FREE) for gm in ("eyebrow", "eyelash", "beard")]
         rows.append(quality_row("long_beard", skin, q, NOISE_FREE, count=5000))
+        # the scale row's density (33,500 hairs, ~4.2M Gaussians with noise): how much of its
+        # shortfall the geometry alone accounts for
+        rows.append(quality_row("long_beard", skin, q, NOISE_FREE, count=33500))
     if "calibrated" in what:
         rows += [quality_row(gm, skin, q, CALIBRATED) for gm in ("eyebrow", "eyelash", "beard")]
         rows.append(quality_row("long_beard", skin, q, CALIBRATED, count=5000))
