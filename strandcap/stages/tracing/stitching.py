@@ -831,22 +831,22 @@ def junction_candidates_ahead(
     outward tangent) within ``ahead_mm`` of it and ``lateral_mm`` of that line, sorted by (end,
     point). The capped cylinder ahead is covered by balls of radius ``hypot(lateral, h / 2)``
     every ``h <= AHEAD_STEP * lateral_mm`` along the line, so each query stays small where one
-    ball of ``ahead_mm`` would hold thousands of a dense brow's points."""
-    if not len(pos) or not len(points):
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ball of ``ahead_mm`` would hold thousands of a dense brow's points. Without a reach beyond
+    the ball (``ahead_mm <= junction_mm`` or ``lateral_mm <= 0``): :func:`junction_candidates`."""
+    if not (ahead_mm > junction_mm and lateral_mm > 0) or not len(pos) or not len(points):
+        return junction_candidates(pos, points, junction_mm)
     tree = cKDTree(points)
     e, j = ball_pairs(tree, pos, junction_mm)
-    if ahead_mm > junction_mm and lateral_mm > 0:
-        k = int(np.ceil(ahead_mm / (AHEAD_STEP * lateral_mm))) + 1
-        t = np.linspace(0.0, ahead_mm, k)
-        centres = (pos[:, None, :] + t[None, :, None] * out[:, None, :]).reshape(-1, 3)
-        rows, hit = ball_pairs(tree, centres, float(np.hypot(lateral_mm, 0.5 * (t[1] - t[0]))))
-        end = rows // k
-        gap = points[hit] - pos[end]
-        dist2 = np.sum(gap * gap, 1)
-        along = np.sum(gap * out[end], 1)
-        ok = (along >= 0) & (dist2 <= ahead_mm**2) & (dist2 - along * along <= lateral_mm**2)
-        e, j = np.concatenate([e, end[ok]]), np.concatenate([j, hit[ok]])
+    k = int(np.ceil(ahead_mm / (AHEAD_STEP * lateral_mm))) + 1
+    t = np.linspace(0.0, ahead_mm, k)
+    centres = (pos[:, None, :] + t[None, :, None] * out[:, None, :]).reshape(-1, 3)
+    rows, hit = ball_pairs(tree, centres, float(np.hypot(lateral_mm, 0.5 * (t[1] - t[0]))))
+    end = rows // k
+    gap = points[hit] - pos[end]
+    dist2 = np.sum(gap * gap, 1)
+    along = np.sum(gap * out[end], 1)
+    ok = (along >= 0) & (dist2 <= ahead_mm**2) & (dist2 - along * along <= lateral_mm**2)
+    e, j = np.concatenate([e, end[ok]]), np.concatenate([j, hit[ok]])
     key = np.unique(e * len(points) + j)
     return key // len(points), key % len(points)
 
@@ -886,12 +886,10 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(cand):
         return s, 0
     pos, out = strand_ends(s, cfg.junction_window_mm)
-    if cfg.junction_ahead_mm > cfg.junction_mm:  # beyond the ball, only ahead of the end
-        e, j = junction_candidates_ahead(
-            pos, out, pts[cand], cfg.junction_mm, cfg.junction_ahead_mm, cfg.junction_ahead_lateral_mm
-        )
-    else:
-        e, j = junction_candidates(pos, pts[cand], cfg.junction_mm)
+    # beyond the ball, only points ahead of the end near its line
+    e, j = junction_candidates_ahead(
+        pos, out, pts[cand], cfg.junction_mm, cfg.junction_ahead_mm, cfg.junction_ahead_lateral_mm
+    )
     j = cand[j]
     keep = (sid[j] != e // 2) & np.repeat(length >= cfg.junction_window_mm, 2)[e]
     e, j = e[keep], j[keep]
