@@ -10,6 +10,8 @@
     .venv/bin/python benchmarks/bench_tracing.py generators # the quality rows per groom generator
     .venv/bin/python benchmarks/bench_tracing.py subjects   # the quality rows over the paper's n grooms
     .venv/bin/python benchmarks/bench_tracing.py face       # lashes, brows and a beard in one trace
+    .venv/bin/python benchmarks/bench_tracing.py arms eyebrow tracing.trace.cylinder_mm=0.05 ...
+                                                            # presets against changed ones, per groom
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates of one
@@ -35,7 +37,11 @@ rows over as many grooms (seeds) per region as the paper averages subjects (``PA
 eyebrow 5, eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
 The face rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
 ``region="auto"`` (each region's Gaussians with its preset), against each region traced alone and
-against one preset (the beard's) for all.
+against one preset (the beard's) for all. The arms rows (``arms GROOM [--seeds N] CHANGE ...``)
+run the presets and, as one arm per argument, the presets with ``CHANGE`` (``--set`` syntax,
+``tracing.trace.cylinder_mm=0.05``; several joined by ``;``) on the same grooms and Gaussians
+(the subjects' seeds by default): each arm's mean F1 / SC, its SC paired against the presets per
+groom, its strands' count, length and stacked share against the GT's, and where its SC is lost.
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +59,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
+from strandcap.config_overrides import apply_overrides  # noqa: E402
 from strandcap.core import GaussianSet, Strands  # noqa: E402
+from strandcap.core.errors import StrandcapError  # noqa: E402
 from strandcap.eval import THRESHOLDS, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
@@ -227,6 +235,84 @@ def subject_rows(skin, q):
                 "scores_counted_every_d": before,
                 "root_accuracy": roots,
                 "seconds": seconds,
+            }
+        )
+    return rows
+
+
+@dataclass
+class ArmConfig:
+    """Stages II+III's configs under the names ``strandcap trace --set`` gives them.
+
+    Attributes:
+        tracing: stage II (``tracing.trace.cylinder_mm=...``).
+        grounding: stage III (``grounding.beard.vote_share=...``).
+    """
+
+    tracing: TracingConfig
+    grounding: GroundingConfig
+
+
+def arm_rows(skin, q, groom: str, changes: list[str], seeds: int | None = None) -> list[dict]:
+    """The presets and each of ``changes`` (one arm each; ``;`` joins several overrides in one
+    arm) on ``seeds`` grooms of style ``groom`` (default: the paper's n for its hair type) and
+    their stage-I-like Gaussians. Per arm: mean F1 / SC at the region's thresholds; the paired
+    SC difference from the presets (mean, standard error, grooms ahead) at each threshold; strand
+    count, total length and stacked share against the GT's; the largest SC losses at the loosest
+    threshold, in GT strands per groom. Duplicated hair raises SC, so read it with the length."""
+    hair = STYLES[groom].hair_type
+    n = seeds or PAPER_SUBJECTS.get(hair, 3)
+    base = ArmConfig(TracingConfig(region=hair), GroundingConfig(region=hair))
+    arms = [("presets", base)]
+    for change in changes:
+        try:
+            arms.append((change, apply_overrides(base, [c for c in change.split(";") if c.strip()])))
+        except StrandcapError as exc:
+            raise SystemExit(f"bench_tracing.py arms: {exc}") from None
+    cases = []
+    for seed in range(n):
+        gt = make_groom(groom, skin, seed=seed)
+        cases.append((gt, gaussians_from_strands(gt, skin, None, seed=seed)))
+    per_arm = []
+    for label, cfg in arms:
+        sc, f1, extra, lost = [], [], [], {}
+        t = time.perf_counter()
+        for gt, g in cases:
+            s, _ = pipeline(g, skin, q, hair, tracing=cfg.tracing, grounding=cfg.grounding)
+            ev = evaluate(s, gt, region=hair)
+            sc.append([x.sc for x in ev.scores])
+            f1.append([x.f1 for x in ev.scores])
+            extra.append(
+                (s.n_strands / gt.n_strands, ev.total_length_ratio, ev.stacked_share, ev.gt_stacked_share)
+            )
+            loosest = [(ev.scores[-1].distance_mm, ev.scores[-1].angle_deg)]
+            for k, v in sc_breakdown(s, gt, thresholds=loosest)[0].loss.items():
+                lost[k] = lost.get(k, 0.0) + v / n
+        seconds = time.perf_counter() - t
+        per_arm.append((label, np.array(sc), np.array(f1), np.array(extra).mean(0), lost, seconds))
+    base_sc = per_arm[0][1]
+    rows = []
+    for label, sc, f1, (count, length, stacked, gt_stacked), lost, seconds in per_arm:
+        d = sc - base_sc
+        paired = ""
+        if label != "presets":
+            se = d.std(0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros(d.shape[1])
+            paired = "; SC vs presets " + " / ".join(
+                f"{m:+.4f} +- {e:.4f} (ahead {int((c > 0).sum())}/{n})"
+                for m, e, c in zip(d.mean(0), se, d.T, strict=True)
+            )
+        worst = sorted(lost.items(), key=lambda kv: -kv[1])[:3]
+        rows.append(
+            {
+                "benchmark": f"{groom}, {n} grooms: {label} ({seconds:.0f} s)",
+                "value": "mean F1, SC "
+                + " / ".join(f"{a:.4f}, {b:.4f}" for a, b in zip(f1.mean(0), sc.mean(0), strict=True))
+                + paired
+                + f"; {count:.3f}x the GT's strands, {length:.3f}x its length, stacked "
+                f"{100 * stacked:.1f}% (GT {100 * gt_stacked:.1f}%); SC lost at the loosest threshold "
+                "(GT strands a groom): " + ", ".join(f"{k} {v:.1f}" for k, v in worst if v > 0),
+                "scores": {"f1": f1.tolist(), "sc": sc.tolist()},
+                "sc_lost": lost,
             }
         )
     return rows
@@ -720,6 +806,19 @@ def scale(skin):
 
 def main():
     what = sys.argv[1:] or ["quality"]
+    if what[0] == "arms":
+        import argparse
+
+        ap = argparse.ArgumentParser(prog="bench_tracing.py arms")
+        ap.add_argument("groom", choices=sorted(STYLES))
+        ap.add_argument("changes", nargs="*", help="one arm each: path=value[;path=value...]")
+        ap.add_argument("--seeds", type=int, default=None, help="grooms (default: the paper's n)")
+        a = ap.parse_args(what[1:])
+        skin = load_head()
+        rows = arm_rows(skin, MeshQuery(skin), a.groom, a.changes, a.seeds)
+        rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
+        report(f"bench_tracing_arms_{a.groom}", rows)
+        return
     parts = (
         "quality",
         "ablations",
