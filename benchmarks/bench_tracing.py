@@ -40,8 +40,9 @@ The face rows trace a full face (eyelashes, eyebrows and a beard on one head) in
 against one preset (the beard's) for all. The arms rows (``arms GROOM [--seeds N] CHANGE ...``)
 run the presets and, as one arm per argument, the presets with ``CHANGE`` (``--set`` syntax,
 ``tracing.trace.cylinder_mm=0.05``; several joined by ``;``) on the same grooms and Gaussians
-(the subjects' seeds by default): each arm's mean F1 / SC, its SC paired against the presets per
-groom, its strands' count, length and stacked share against the GT's, and where its SC is lost.
+(the subjects' seeds by default; ``--noise calibrated`` or ``noise-free`` for those inputs):
+each arm's mean F1 / SC, its SC paired against the presets per groom, its strands' count, length
+and stacked share against the GT's, and where its SC is lost.
 """
 
 from __future__ import annotations
@@ -253,13 +254,22 @@ class ArmConfig:
     grounding: GroundingConfig
 
 
-def arm_rows(skin, q, groom: str, changes: list[str], seeds: int | None = None) -> list[dict]:
-    """The presets and each of ``changes`` (one arm each; ``;`` joins several overrides in one
-    arm) on ``seeds`` grooms of style ``groom`` (default: the paper's n for its hair type) and
-    their stage-I-like Gaussians. Per arm: mean F1 / SC at the region's thresholds; the paired
-    SC difference from the presets (mean, standard error, grooms ahead) at each threshold; strand
-    count, total length and stacked share against the GT's; the largest SC losses at the loosest
-    threshold, in GT strands per groom. Duplicated hair raises SC, so read it with the length."""
+def arm_rows(
+    skin,
+    q,
+    groom: str,
+    changes: list[str],
+    seeds: int | None = None,
+    noise: StageILikeConfig | None = None,
+    count: int | None = None,
+) -> list[dict]:
+    """The presets and each of ``changes`` (one arm each; ``;`` joins several overrides in one arm)
+    on ``seeds`` grooms of style ``groom`` (default: the paper's n for its hair type) and their
+    stage-I-like Gaussians (``noise``: the generator's defects, default its own). Per arm: mean
+    F1 / SC at the region's thresholds; the paired SC difference from the presets (mean,
+    standard error, grooms ahead) at each threshold; strand count, total length and stacked
+    share against the GT's; the largest SC losses at the loosest threshold, in GT strands per
+    groom. Duplicated hair raises SC, so read it with the length."""
     hair = STYLES[groom].hair_type
     n = seeds or PAPER_SUBJECTS.get(hair, 3)
     base = ArmConfig(TracingConfig(region=hair), GroundingConfig(region=hair))
@@ -271,8 +281,8 @@ def arm_rows(skin, q, groom: str, changes: list[str], seeds: int | None = None) 
             raise SystemExit(f"bench_tracing.py arms: {exc}") from None
     cases = []
     for seed in range(n):
-        gt = make_groom(groom, skin, seed=seed)
-        cases.append((gt, gaussians_from_strands(gt, skin, None, seed=seed)))
+        gt = make_groom(groom, skin, seed=seed, count=count)
+        cases.append((gt, gaussians_from_strands(gt, skin, noise, seed=seed)))
     per_arm = []
     for label, cfg in arms:
         sc, f1, extra, lost = [], [], [], {}
@@ -304,7 +314,8 @@ def arm_rows(skin, q, groom: str, changes: list[str], seeds: int | None = None) 
         worst = sorted(lost.items(), key=lambda kv: -kv[1])[:3]
         rows.append(
             {
-                "benchmark": f"{groom}, {n} grooms: {label} ({seconds:.0f} s)",
+                "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}, {n} grooms: {label} "
+                f"({seconds:.0f} s)",
                 "value": "mean F1, SC "
                 + " / ".join(f"{a:.4f}, {b:.4f}" for a, b in zip(f1.mean(0), sc.mean(0), strict=True))
                 + paired
@@ -813,11 +824,15 @@ def main():
         ap.add_argument("groom", choices=sorted(STYLES))
         ap.add_argument("changes", nargs="*", help="one arm each: path=value[;path=value...]")
         ap.add_argument("--seeds", type=int, default=None, help="grooms (default: the paper's n)")
+        ap.add_argument("--noise", choices=("default", "calibrated", "noise-free"), default="default")
+        ap.add_argument("--count", type=int, default=None, help="hairs per groom (default: the style's)")
         a = ap.parse_args(what[1:])
+        noise = {"default": None, "calibrated": CALIBRATED, "noise-free": NOISE_FREE}[a.noise]
         skin = load_head()
-        rows = arm_rows(skin, MeshQuery(skin), a.groom, a.changes, a.seeds)
+        rows = arm_rows(skin, MeshQuery(skin), a.groom, a.changes, a.seeds, noise, a.count)
         rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
-        report(f"bench_tracing_arms_{a.groom}", rows)
+        suffix = "" if a.noise == "default" else "_" + a.noise.replace("-", "_")
+        report(f"bench_tracing_arms_{a.groom}{suffix}", rows)
         return
     parts = (
         "quality",
