@@ -9,13 +9,7 @@ from strandcap.config_overrides import apply_overrides
 from strandcap.core import Cameras, GaussianSet
 from strandcap.core.errors import StrandcapError
 from strandcap.pipeline import ReconstructConfig
-from strandcap.stages.tracing import (
-    StitchConfig,
-    TraceConfig,
-    TracingConfig,
-    adapt_to_footprint,
-    footprint_mm_per_px,
-)
+from strandcap.stages.tracing import StitchConfig, TracingConfig, adapt_to_footprint, footprint_mm_per_px
 from strandcap.stages.tracing.pipeline import COARSE_SIGMA_P_MM
 
 
@@ -94,9 +88,6 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     assert cfg.stitch_config().junction_ahead_mm > 0 and coarse.stitch.junction_ahead_mm == 0
     assert cfg.stitch_config().swap_mm > StitchConfig.swap_mm
     assert coarse.stitch.swap_mm == StitchConfig.swap_mm
-    # ... and their lower tau_sim
-    assert base.parallel_deg < TraceConfig.parallel_deg
-    assert coarse.trace.parallel_deg == TraceConfig.parallel_deg
     # the fine preset's narrow mean-shift kernel would keep stage I's duplicates of each hair
     assert cfg.mean_shift_config().sigma_p_mm < COARSE_SIGMA_P_MM
     assert coarse.mean_shift.sigma_p_mm == pytest.approx(COARSE_SIGMA_P_MM)

@@ -138,17 +138,10 @@ TRACE_PRESETS = {
     # 0.873 / 0.964, the 512-px demo brow 0.641 / 0.763 / 0.935 -> 0.648 / 0.766 / 0.935, the
     # demo's new groom 0.661 / 0.789 / 0.940 -> 0.671 / 0.797 / 0.937 (F1 higher on all four).
     # Direction inertia 0.5 (twenty-third session; see ``TraceConfig.direction_inertia``).
-    # tau_sim 15 deg (was 20): needles of a brow hair that joins the path at 15-20 deg get the
-    # look-ahead instead of being consumed as redundant. SC at 0.1 / 0.2 / 0.5 mm: five
-    # stage-I-like grooms +0.0017 / +0.0012 / +0.0003 (F1 +0.001 at 0.1 mm), five calibrated to
-    # stage I +0.0009 / +0.0003 / 0.0000, the three demo brows' stage I output +0.0055 / +0.0047
-    # / +0.0015 (F1 -0.0011 at 0.1 mm). 10 deg gained more on the stage-I-like grooms but cost F1
-    # on the calibrated and the real ones (thirty-second session).
     "eyebrow": TraceConfig(
         radius_mm=0.2,
         angle_deg=20.0,
         cylinder_mm=0.06,
-        parallel_deg=15.0,
         lateral_sigma_mm=0.05,
         angular_sigma_deg=6.0,
         max_shift_mm=0.1,

@@ -256,9 +256,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     footprints the kinks are the directions' scatter (on the beard demo it cost SC 0.004-0.005);
     so is TipLink's corner allowance (``StitchConfig.corner_deg``, measured at fine pixels only),
     and the crossing swap reaches the default ``StitchConfig.swap_mm`` at most (the brows' and
-    lashes' wider swap was measured at fine pixels only), and the suppression's tau_sim is at
-    least the default ``TraceConfig.parallel_deg`` (the brows' 15 deg was measured at fine
-    pixels only; scattered axes would pass it as crossings). The
+    lashes' wider swap was measured at fine pixels only). The
     grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
@@ -291,7 +289,6 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
             radius_mm=max(tr.radius_mm, 1.7 * f),
             cylinder_mm=max(tr.cylinder_mm, COARSE_CYLINDER_MM),
             angle_deg=max(tr.angle_deg, 35.0),
-            parallel_deg=max(tr.parallel_deg, TraceConfig.parallel_deg),
             bridge_mm=0.0,
             lateral_sigma_mm=0.0,
             angular_sigma_deg=0.0,
