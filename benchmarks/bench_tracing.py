@@ -52,7 +52,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +60,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb, report  # noqa: E402
 
-from strandcap.config_overrides import apply_overrides  # noqa: E402
+from strandcap.cli import _trace_config  # noqa: E402
 from strandcap.core import GaussianSet, Strands  # noqa: E402
 from strandcap.core.errors import StrandcapError  # noqa: E402
 from strandcap.eval import THRESHOLDS, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
@@ -241,19 +241,6 @@ def subject_rows(skin, q):
     return rows
 
 
-@dataclass
-class ArmConfig:
-    """Stages II+III's configs under the names ``strandcap trace --set`` gives them.
-
-    Attributes:
-        tracing: stage II (``tracing.trace.cylinder_mm=...``).
-        grounding: stage III (``grounding.beard.vote_share=...``).
-    """
-
-    tracing: TracingConfig
-    grounding: GroundingConfig
-
-
 def arm_rows(
     skin,
     q,
@@ -272,11 +259,12 @@ def arm_rows(
     groom. Duplicated hair raises SC, so read it with the length."""
     hair = STYLES[groom].hair_type
     n = seeds or PAPER_SUBJECTS.get(hair, 3)
-    base = ArmConfig(TracingConfig(region=hair), GroundingConfig(region=hair))
-    arms = [("presets", base)]
-    for change in changes:
-        try:
-            arms.append((change, apply_overrides(base, [c for c in change.split(";") if c.strip()])))
+    arms = []
+    for change in [""] + changes:
+        try:  # what `strandcap trace --region HAIR --set ...` would run, checked the same way
+            arms.append(
+                (change or "presets", _trace_config(hair, [c for c in change.split(";") if c.strip()]))
+            )
         except StrandcapError as exc:
             raise SystemExit(f"bench_tracing.py arms: {exc}") from None
     cases = []
@@ -284,11 +272,11 @@ def arm_rows(
         gt = make_groom(groom, skin, seed=seed, count=count)
         cases.append((gt, gaussians_from_strands(gt, skin, noise, seed=seed)))
     per_arm = []
-    for label, cfg in arms:
+    for label, (tracing, grounding) in arms:
         sc, f1, extra, lost = [], [], [], {}
         t = time.perf_counter()
         for gt, g in cases:
-            s, _ = pipeline(g, skin, q, hair, tracing=cfg.tracing, grounding=cfg.grounding)
+            s, _ = pipeline(g, skin, q, hair, tracing=tracing, grounding=grounding)
             ev = evaluate(s, gt, region=hair)
             sc.append([x.sc for x in ev.scores])
             f1.append([x.f1 for x in ev.scores])
