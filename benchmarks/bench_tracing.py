@@ -42,7 +42,8 @@ run the presets and, as one arm per argument, the presets with ``CHANGE`` (``--s
 ``tracing.trace.cylinder_mm=0.05``; several joined by ``;``) on the same grooms and Gaussians
 (the subjects' seeds by default; ``--noise calibrated`` or ``noise-free`` for those inputs):
 each arm's mean F1 / SC, its SC paired against the presets per groom, its strands' count, length
-and stacked share against the GT's, and where its SC is lost.
+and stacked share against the GT's, the GT length traced once and twice for its own hair
+(``strandcap.eval.doubling``), and where its SC is lost.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ from common import peak_rss_mb, report  # noqa: E402
 from strandcap.cli import _trace_config  # noqa: E402
 from strandcap.core import GaussianSet, Strands  # noqa: E402
 from strandcap.core.errors import StrandcapError  # noqa: E402
-from strandcap.eval import THRESHOLDS, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
+from strandcap.eval import THRESHOLDS, doubling, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
@@ -280,8 +281,16 @@ def arm_rows(
             ev = evaluate(s, gt, region=hair)
             sc.append([x.sc for x in ev.scores])
             f1.append([x.f1 for x in ev.scores])
+            twice = doubling(s, gt)
             extra.append(
-                (s.n_strands / gt.n_strands, ev.total_length_ratio, ev.stacked_share, ev.gt_stacked_share)
+                (
+                    s.n_strands / gt.n_strands,
+                    ev.total_length_ratio,
+                    ev.stacked_share,
+                    ev.gt_stacked_share,
+                    twice.covered,
+                    twice.doubled,
+                )
             )
             loosest = [(ev.scores[-1].distance_mm, ev.scores[-1].angle_deg)]
             for k, v in sc_breakdown(s, gt, thresholds=loosest)[0].loss.items():
@@ -290,7 +299,7 @@ def arm_rows(
         per_arm.append((label, np.array(sc), np.array(f1), np.array(extra).mean(0), lost, seconds))
     base_sc = per_arm[0][1]
     rows = []
-    for label, sc, f1, (count, length, stacked, gt_stacked), lost, seconds in per_arm:
+    for label, sc, f1, (count, length, stacked, gt_stacked, covered, doubled), lost, seconds in per_arm:
         d = sc - base_sc
         paired = ""
         if label != "presets":
@@ -308,7 +317,8 @@ def arm_rows(
                 + " / ".join(f"{a:.4f}, {b:.4f}" for a, b in zip(f1.mean(0), sc.mean(0), strict=True))
                 + paired
                 + f"; {count:.3f}x the GT's strands, {length:.3f}x its length, stacked "
-                f"{100 * stacked:.1f}% (GT {100 * gt_stacked:.1f}%); SC lost at the loosest threshold "
+                f"{100 * stacked:.1f}% (GT {100 * gt_stacked:.1f}%), GT length traced for its own hair "
+                f"{100 * covered:.1f}%, twice {100 * doubled:.2f}%; SC lost at the loosest threshold "
                 "(GT strands a groom): " + ", ".join(f"{k} {v:.1f}" for k, v in worst if v > 0),
                 "scores": {"f1": f1.tolist(), "sc": sc.tolist()},
                 "sc_lost": lost,

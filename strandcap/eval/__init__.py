@@ -1,18 +1,21 @@
-"""Metrics (F1, strand consistency, root accuracy, count and length), where SC is lost, and
-benchmark tables.
+"""Metrics (F1, strand consistency, root accuracy, count and length), where SC is lost, hair
+traced twice, and benchmark tables.
 
 Never imports ``strandcap.stages``: the judge does not depend on the method it judges.
 """
 
 from strandcap.eval.breakdown import SCBreakdown, format_breakdown, sc_breakdown
 from strandcap.eval.by_region import evaluate_by_region
+from strandcap.eval.doubling import Doubling, doubling
 from strandcap.eval.metrics import THRESHOLDS, Evaluation, ThresholdScore, evaluate, format_table
 
 __all__ = [
     "THRESHOLDS",
+    "Doubling",
     "Evaluation",
     "SCBreakdown",
     "ThresholdScore",
+    "doubling",
     "evaluate",
     "evaluate_by_region",
     "format_breakdown",

@@ -1,0 +1,136 @@
+"""Doubled hair: how much of the ground truth is traced twice for the same hair.
+
+The stacked share (:mod:`strandcap.eval.stacking`) counts the length of a groom lying on
+another of its strands. On dense brows that cannot tell a hair traced twice from two touching
+hairs each traced once: the GT's own stacked share is 4% there. This module asks the GT side
+instead. Each predicted sample is *attributed* to the GT hair it follows: its nearest GT sample
+among the ``k`` nearest with a tangent within ``angle_deg`` (undirected), within ``reach_mm``.
+A GT sample is then *covered* where at least one predicted strand has a sample within
+``radius_mm`` attributed to that sample's own hair, and *doubled* where two or more distinct
+strands do.
+
+:func:`doubling` gives both as fractions of the GT length. A lever that recovers hairs raises
+the covered share. One that draws hairs twice raises the doubled share as much or more
+(benchmarks/README.md, thirty-second session: a thinner brow suppression cylinder, 0.05 mm,
+covered 89.6% -> 90.7%, doubled 3.1% -> 4.2%).
+
+Both sets are resampled every ``spacing_mm``. :func:`doubling` is vectorised: KD-tree
+queries for the attribution and the pairs within ``radius_mm``, then a sort over the (GT
+sample, strand) pairs. :func:`doubling_reference` is the plain
+per-sample version the tests compare it with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from strandcap.core import Strands
+
+#: Defaults: a brow hair's half spacing plus a traced path's scatter; the evaluation's tight angle
+#: threshold doubled; samples every 0.05 mm.
+DOUBLING_RADIUS_MM = 0.06
+DOUBLING_ANGLE_DEG = 20.0
+DOUBLING_REACH_MM = 0.15
+DOUBLING_SPACING_MM = 0.05
+#: GT samples considered per predicted sample when attributing it to a hair
+ATTRIBUTION_CANDIDATES = 8
+
+
+@dataclass
+class Doubling:
+    """Fractions of the GT length (samples) covered for their own hair once or more, and twice
+    or more (see the module docstring)."""
+
+    covered: float
+    doubled: float
+
+
+def _samples(s: Strands, spacing: float):
+    """Resampled points ``(P, 3)`` float64, unit tangents ``(P, 3)`` and strand ids ``(P,)``."""
+    r = s.resample(spacing=spacing)
+    return (
+        np.asarray(r.points, np.float64),
+        np.asarray(r.tangents(), np.float64),
+        np.repeat(np.arange(r.n_strands), r.counts),
+    )
+
+
+def _attribute(pp, pt, gp, gt_tan, gid, reach: float, angle_deg: float, k: int) -> np.ndarray:
+    """``(P,)`` the GT hair each predicted sample follows (-1: none): the nearest of its ``k``
+    nearest GT samples within ``reach`` whose tangent is within ``angle_deg``."""
+    k = min(k, len(gp))
+    d, i = cKDTree(gp).query(pp, k=k, distance_upper_bound=reach)
+    d, i = d.reshape(len(pp), k), i.reshape(len(pp), k)
+    found = np.isfinite(d)
+    safe = np.where(found, i, 0)
+    cos = np.abs(np.einsum("pkj,pj->pk", gt_tan[safe], pt))
+    ok = found & (cos >= np.cos(np.radians(angle_deg)) - 1e-12)
+    first = ok.argmax(1)  # the nearest acceptable one (query results are sorted by distance)
+    hair = gid[safe[np.arange(len(pp)), first]]
+    return np.where(ok.any(1), hair, -1)
+
+
+def doubling(
+    pred: Strands,
+    gt: Strands,
+    radius_mm: float = DOUBLING_RADIUS_MM,
+    angle_deg: float = DOUBLING_ANGLE_DEG,
+    reach_mm: float = DOUBLING_REACH_MM,
+    spacing_mm: float = DOUBLING_SPACING_MM,
+) -> Doubling:
+    """The share of ``gt``'s length covered for its own hair by one or more strands of ``pred``,
+    and by two or more (mm throughout)."""
+    if not gt.n_strands or not pred.n_strands:
+        return Doubling(0.0, 0.0)
+    gp, gt_tan, gid = _samples(gt, spacing_mm)
+    pp, pt, sid = _samples(pred, spacing_mm)
+    hair = _attribute(pp, pt, gp, gt_tan, gid, reach_mm, angle_deg, ATTRIBUTION_CANDIDATES)
+    keep = hair >= 0
+    pp, sid, hair = pp[keep], sid[keep], hair[keep]
+    if not len(pp):
+        return Doubling(0.0, 0.0)
+    pairs = cKDTree(pp).sparse_distance_matrix(cKDTree(gp), radius_mm, output_type="ndarray")
+    p, g = pairs["i"], pairs["j"]
+    own = hair[p] == gid[g]
+    g, strand = g[own], sid[p[own]]
+    # distinct (GT sample, predicted strand) pairs, then strands per GT sample
+    n_strands = int(sid.max()) + 1
+    key = np.unique(g.astype(np.int64) * n_strands + strand)
+    per_sample = np.bincount(key // n_strands, minlength=len(gp))
+    return Doubling(float(np.mean(per_sample >= 1)), float(np.mean(per_sample >= 2)))
+
+
+def doubling_reference(
+    pred: Strands,
+    gt: Strands,
+    radius_mm: float = DOUBLING_RADIUS_MM,
+    angle_deg: float = DOUBLING_ANGLE_DEG,
+    reach_mm: float = DOUBLING_REACH_MM,
+    spacing_mm: float = DOUBLING_SPACING_MM,
+) -> Doubling:
+    """Plain per-sample version of :func:`doubling` (all pairs; small inputs only)."""
+    if not gt.n_strands or not pred.n_strands:
+        return Doubling(0.0, 0.0)
+    gp, gt_tan, gid = _samples(gt, spacing_mm)
+    pp, pt, sid = _samples(pred, spacing_mm)
+    cos_min = np.cos(np.radians(angle_deg)) - 1e-12
+    hair = np.full(len(pp), -1)
+    for i in range(len(pp)):
+        d = np.linalg.norm(gp - pp[i], axis=1)
+        near = np.argsort(d, kind="stable")[:ATTRIBUTION_CANDIDATES]
+        for j in near:
+            if d[j] <= reach_mm and abs(gt_tan[j] @ pt[i]) >= cos_min:
+                hair[i] = gid[j]
+                break
+    strands_at = [set() for _ in range(len(gp))]
+    for i in range(len(pp)):
+        if hair[i] < 0:
+            continue
+        for j in np.flatnonzero(np.linalg.norm(gp - pp[i], axis=1) <= radius_mm):
+            if gid[j] == hair[i]:
+                strands_at[j].add(int(sid[i]))
+    n = np.array([len(x) for x in strands_at])
+    return Doubling(float(np.mean(n >= 1)), float(np.mean(n >= 2)))
