@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from strandcap.core import Strands
-from strandcap.eval.doubling import doubling, doubling_reference
+from strandcap.eval.doubling import doubling
 
 
 def _line(x: float, y0: float, y1: float, z: float = 0.0) -> np.ndarray:
@@ -59,7 +59,7 @@ def test_fast_path_agrees_with_reference():
             if hi - lo > 3:
                 pred.append((hair[lo:hi] + rng.normal(0, 0.02, (hi - lo, 3))).astype(np.float32))
     gt, pr = Strands.from_list(hairs), Strands.from_list(pred)
-    fast, ref = doubling(pr, gt), doubling_reference(pr, gt)
+    fast, ref = doubling(pr, gt), doubling(pr, gt, reference=True)
     assert fast.covered == pytest.approx(ref.covered)
     assert fast.doubled == pytest.approx(ref.doubled)
     assert 0 < fast.doubled < fast.covered < 1

@@ -16,8 +16,8 @@ covered 89.6% -> 90.7%, doubled 3.1% -> 4.2%).
 
 Both sets are resampled every ``spacing_mm``. :func:`doubling` is vectorised: KD-tree
 queries for the attribution and the pairs within ``radius_mm``, then a sort over the (GT
-sample, strand) pairs. :func:`doubling_reference` is the plain
-per-sample version the tests compare it with.
+sample, strand) pairs. ``doubling(..., reference=True)`` is the plain per-sample version
+the tests compare it with.
 """
 
 from __future__ import annotations
@@ -73,25 +73,14 @@ def _attribute(pp, pt, gp, gt_tan, gid, reach: float, angle_deg: float, k: int) 
     return np.where(ok.any(1), hair, -1)
 
 
-def doubling(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = DOUBLING_RADIUS_MM,
-    angle_deg: float = DOUBLING_ANGLE_DEG,
-    reach_mm: float = DOUBLING_REACH_MM,
-    spacing_mm: float = DOUBLING_SPACING_MM,
-) -> Doubling:
-    """The share of ``gt``'s length covered for its own hair by one or more strands of ``pred``,
-    and by two or more (mm throughout)."""
-    if not gt.n_strands or not pred.n_strands:
-        return Doubling(0.0, 0.0)
-    gp, gt_tan, gid = _samples(gt, spacing_mm)
-    pp, pt, sid = _samples(pred, spacing_mm)
+def _per_sample(pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm) -> np.ndarray:
+    """``(G,)`` distinct predicted strands within ``radius_mm`` of each GT sample with a sample
+    attributed to that sample's hair."""
     hair = _attribute(pp, pt, gp, gt_tan, gid, reach_mm, angle_deg, ATTRIBUTION_CANDIDATES)
     keep = hair >= 0
     pp, sid, hair = pp[keep], sid[keep], hair[keep]
     if not len(pp):
-        return Doubling(0.0, 0.0)
+        return np.zeros(len(gp), np.int64)
     pairs = cKDTree(pp).sparse_distance_matrix(cKDTree(gp), radius_mm, output_type="ndarray")
     p, g = pairs["i"], pairs["j"]
     own = hair[p] == gid[g]
@@ -99,23 +88,11 @@ def doubling(
     # distinct (GT sample, predicted strand) pairs, then strands per GT sample
     n_strands = int(sid.max()) + 1
     key = np.unique(g.astype(np.int64) * n_strands + strand)
-    per_sample = np.bincount(key // n_strands, minlength=len(gp))
-    return Doubling(float(np.mean(per_sample >= 1)), float(np.mean(per_sample >= 2)))
+    return np.bincount(key // n_strands, minlength=len(gp))
 
 
-def doubling_reference(
-    pred: Strands,
-    gt: Strands,
-    radius_mm: float = DOUBLING_RADIUS_MM,
-    angle_deg: float = DOUBLING_ANGLE_DEG,
-    reach_mm: float = DOUBLING_REACH_MM,
-    spacing_mm: float = DOUBLING_SPACING_MM,
-) -> Doubling:
-    """Plain per-sample version of :func:`doubling` (all pairs; small inputs only)."""
-    if not gt.n_strands or not pred.n_strands:
-        return Doubling(0.0, 0.0)
-    gp, gt_tan, gid = _samples(gt, spacing_mm)
-    pp, pt, sid = _samples(pred, spacing_mm)
+def _per_sample_reference(pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm) -> np.ndarray:
+    """Plain per-sample version of :func:`_per_sample` (all pairs)."""
     cos_min = np.cos(np.radians(angle_deg)) - 1e-12
     hair = np.full(len(pp), -1)
     for i in range(len(pp)):
@@ -132,5 +109,26 @@ def doubling_reference(
         for j in np.flatnonzero(np.linalg.norm(gp - pp[i], axis=1) <= radius_mm):
             if gid[j] == hair[i]:
                 strands_at[j].add(int(sid[i]))
-    n = np.array([len(x) for x in strands_at])
-    return Doubling(float(np.mean(n >= 1)), float(np.mean(n >= 2)))
+    return np.array([len(x) for x in strands_at])
+
+
+def doubling(
+    pred: Strands,
+    gt: Strands,
+    radius_mm: float = DOUBLING_RADIUS_MM,
+    angle_deg: float = DOUBLING_ANGLE_DEG,
+    reach_mm: float = DOUBLING_REACH_MM,
+    spacing_mm: float = DOUBLING_SPACING_MM,
+    reference: bool = False,
+) -> Doubling:
+    """The share of ``gt``'s length covered for its own hair by one or more strands of ``pred``,
+    and by two or more (mm throughout). ``reference``: the plain per-sample version (all pairs;
+    small inputs only), which the tests compare the fast path with."""
+    if not gt.n_strands or not pred.n_strands:
+        return Doubling(0.0, 0.0)
+    gp, gt_tan, gid = _samples(gt, spacing_mm)
+    pp, pt, sid = _samples(pred, spacing_mm)
+    count = (_per_sample_reference if reference else _per_sample)(
+        pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm
+    )
+    return Doubling(float(np.mean(count >= 1)), float(np.mean(count >= 2)))
