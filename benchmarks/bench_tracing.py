@@ -253,11 +253,13 @@ def arm_rows(
 ) -> list[dict]:
     """The presets and each of ``changes`` (one arm each; ``;`` joins several overrides in one arm)
     on ``seeds`` grooms of style ``groom`` (default: the paper's n for its hair type) and their
-    stage-I-like Gaussians (``noise``: the generator's defects, default its own). Per arm: mean
-    F1 / SC at the region's thresholds; the paired SC difference from the presets (mean,
-    standard error, grooms ahead) at each threshold; strand count, total length and stacked
-    share against the GT's; the largest SC losses at the loosest threshold, in GT strands per
-    groom. Duplicated hair raises SC, so read it with the length."""
+    stage-I-like Gaussians (``noise``: the generator's defects, default its own; ``count``
+    hairs, default the style's). Per arm: mean F1 / SC at the region's thresholds; the paired SC
+    difference from the presets (mean, standard error, grooms ahead) at each threshold; strand
+    count, total length and stacked share against the GT's; the GT length traced once and twice
+    for its own hair (``strandcap.eval.doubling``); the largest SC losses at the loosest
+    threshold, in GT strands per groom. Duplicated hair raises SC, so read it with the length
+    and the doubled share."""
     hair = STYLES[groom].hair_type
     n = seeds or PAPER_SUBJECTS.get(hair, 3)
     arms = []
@@ -299,7 +301,7 @@ def arm_rows(
         per_arm.append((label, np.array(sc), np.array(f1), np.array(extra).mean(0), lost, seconds))
     base_sc = per_arm[0][1]
     rows = []
-    for label, sc, f1, (count, length, stacked, gt_stacked, covered, doubled), lost, seconds in per_arm:
+    for label, sc, f1, (strands, length, stacked, gt_stacked, covered, doubled), lost, seconds in per_arm:
         d = sc - base_sc
         paired = ""
         if label != "presets":
@@ -316,7 +318,7 @@ def arm_rows(
                 "value": "mean F1, SC "
                 + " / ".join(f"{a:.4f}, {b:.4f}" for a, b in zip(f1.mean(0), sc.mean(0), strict=True))
                 + paired
-                + f"; {count:.3f}x the GT's strands, {length:.3f}x its length, stacked "
+                + f"; {strands:.3f}x the GT's strands, {length:.3f}x its length, stacked "
                 f"{100 * stacked:.1f}% (GT {100 * gt_stacked:.1f}%), GT length traced for its own hair "
                 f"{100 * covered:.1f}%, twice {100 * doubled:.2f}%; SC lost at the loosest threshold "
                 "(GT strands a groom): " + ", ".join(f"{k} {v:.1f}" for k, v in worst if v > 0),
