@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from strandcap.core import Strands
+from strandcap.eval.stacking import _samples
 
 #: Defaults: a brow hair's half spacing plus a traced path's scatter; the evaluation's tight angle
 #: threshold doubled; samples every 0.05 mm.
@@ -48,21 +49,12 @@ class Doubling:
     doubled: float
 
 
-def _samples(s: Strands, spacing: float):
-    """Resampled points ``(P, 3)`` float64, unit tangents ``(P, 3)`` and strand ids ``(P,)``."""
-    r = s.resample(spacing=spacing)
-    return (
-        np.asarray(r.points, np.float64),
-        np.asarray(r.tangents(), np.float64),
-        np.repeat(np.arange(r.n_strands), r.counts),
-    )
-
-
-def _attribute(pp, pt, gp, gt_tan, gid, reach: float, angle_deg: float, k: int) -> np.ndarray:
+def _attribute(pp, pt, gtree, gt_tan, gid, reach: float, angle_deg: float, k: int) -> np.ndarray:
     """``(P,)`` the GT hair each predicted sample follows (-1: none): the nearest of its ``k``
-    nearest GT samples within ``reach`` whose tangent is within ``angle_deg``."""
-    k = min(k, len(gp))
-    d, i = cKDTree(gp).query(pp, k=k, distance_upper_bound=reach)
+    nearest GT samples (``gtree``, a KD-tree of them) within ``reach`` whose tangent is within
+    ``angle_deg``."""
+    k = min(k, gtree.n)
+    d, i = gtree.query(pp, k=k, distance_upper_bound=reach)
     d, i = d.reshape(len(pp), k), i.reshape(len(pp), k)
     found = np.isfinite(d)
     safe = np.where(found, i, 0)
@@ -76,12 +68,13 @@ def _attribute(pp, pt, gp, gt_tan, gid, reach: float, angle_deg: float, k: int) 
 def _per_sample(pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm) -> np.ndarray:
     """``(G,)`` distinct predicted strands within ``radius_mm`` of each GT sample with a sample
     attributed to that sample's hair."""
-    hair = _attribute(pp, pt, gp, gt_tan, gid, reach_mm, angle_deg, ATTRIBUTION_CANDIDATES)
+    gtree = cKDTree(gp)
+    hair = _attribute(pp, pt, gtree, gt_tan, gid, reach_mm, angle_deg, ATTRIBUTION_CANDIDATES)
     keep = hair >= 0
     pp, sid, hair = pp[keep], sid[keep], hair[keep]
     if not len(pp):
         return np.zeros(len(gp), np.int64)
-    pairs = cKDTree(pp).sparse_distance_matrix(cKDTree(gp), radius_mm, output_type="ndarray")
+    pairs = cKDTree(pp).sparse_distance_matrix(gtree, radius_mm, output_type="ndarray")
     p, g = pairs["i"], pairs["j"]
     own = hair[p] == gid[g]
     g, strand = g[own], sid[p[own]]
@@ -126,8 +119,8 @@ def doubling(
     small inputs only), which the tests compare the fast path with."""
     if not gt.n_strands or not pred.n_strands:
         return Doubling(0.0, 0.0)
-    gp, gt_tan, gid = _samples(gt, spacing_mm)
-    pp, pt, sid = _samples(pred, spacing_mm)
+    gp, gt_tan, gid = _samples(gt.resample(spacing=spacing_mm))
+    pp, pt, sid = _samples(pred.resample(spacing=spacing_mm))
     count = (_per_sample_reference if reference else _per_sample)(
         pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm
     )
