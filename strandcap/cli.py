@@ -898,6 +898,15 @@ def eval_cmd(
             "neighbouring strands pass, or nothing.",
         ),
     ] = False,
+    doubling_share: Annotated[
+        bool,
+        typer.Option(
+            "--doubling",
+            help="Also give the share of the GT length traced for its own hair by one or more "
+            "strands, and by two or more (strandcap.eval.doubling): a hair drawn twice, which "
+            "neither F1 nor SC sees.",
+        ),
+    ] = False,
     gaussians: Annotated[
         Path | None,
         typer.Option(
@@ -934,8 +943,10 @@ def eval_cmd(
             )
         if not support_mm > 0:
             raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
-        if region == "auto" and (explain or gaussians is not None):
-            raise StrandcapError("--explain and --gaussians score one region: give it with --region")
+        if region == "auto" and (explain or doubling_share or gaussians is not None):
+            raise StrandcapError(
+                "--explain, --doubling and --gaussians score one region: give it with --region"
+            )
         p, g = read_strands(pred), read_strands(gt)
         t = time.perf_counter()
         if region == "auto":
@@ -959,6 +970,15 @@ def eval_cmd(
             typer.echo("")
             typer.echo(format_breakdown(rows))
             record["sc_breakdown"] = [r.to_dict() for r in rows]
+        if doubling_share:
+            from strandcap.eval import doubling
+
+            dbl = doubling(p, g)
+            typer.echo(
+                f"GT length traced for its own hair: {dbl.covered:.1%} by one strand or more, "
+                f"{dbl.doubled:.1%} by two or more"
+            )
+            record["doubling"] = {"covered": dbl.covered, "doubled": dbl.doubled}
         if gaussians is not None:
             from strandcap.io import read_gaussians
             from strandcap.pipeline import stage_one_support

@@ -177,10 +177,15 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
 
     assert set(rec["timings_s"]) == {*TRACE_STEPS, "ground", "smooth"}
     assert rec["trace_preset"]["radius_mm"] == 0.2  # the eyebrow preset
-    r = run("eval", out, d / "gt.npz", "--region", "eyebrow", "--explain", "--json", d / "eval.json")
+    r = run(
+        "eval", out, d / "gt.npz", "--region", "eyebrow", "--explain", "--doubling",
+        "--json", d / "eval.json",
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
-    assert "tip: best strand" in r.stdout
+    assert "tip: best strand" in r.stdout and "by two or more" in r.stdout
     rec = json.loads((d / "eval.json").read_text())
+    dbl = rec["doubling"]
+    assert 0.5 < dbl["covered"] <= 1.0 and 0.0 <= dbl["doubled"] < dbl["covered"]
     for score, part in zip(rec["scores"], rec["sc_breakdown"], strict=True):
         assert part["sc"] == pytest.approx(score["sc"])  # the breakdown accounts for all of SC
         assert sum(part["loss"].values()) == pytest.approx(part["n_gt"] * (1 - part["sc"]))
