@@ -10,8 +10,10 @@ RUN is a finished `strandcap reconstruct`/`demo` run folder (its gaussians.ply i
 both ways), CAPTURE its synthetic capture (gt_strands.npz gives the metrics).
 
 Every arm ends with step II.4's smoothing, as ``reconstruct`` does (before 2026-12-18 it did
-not). The last row is stage I's support bound (``strandcap.eval.support``, within the larger of
-0.08 mm and the pixel footprint, as ``reconstruct`` records it).
+not). Each arm also gives ``strandcap.eval.doubling``: the share of the GT length traced for
+its own hair, and the share traced twice, within the larger of 0.06 mm and the pixel
+footprint. The last row is stage I's support bound (``strandcap.eval.support``, within the
+larger of 0.08 mm and the pixel footprint, as ``reconstruct`` records it).
 
 ``--also RUN CAPTURE`` (repeatable) runs every arm on more stage I results too, each run's rows
 in turn, and ends with each arm's mean F1 / SC over the runs: one real capture's spread (a
@@ -40,7 +42,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
 
 from strandcap.config_overrides import apply_overrides  # noqa: E402
-from strandcap.eval import evaluate  # noqa: E402
+from strandcap.eval import doubling, evaluate  # noqa: E402
+from strandcap.eval.doubling import DOUBLING_RADIUS_MM, DOUBLING_REACH_MM  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
@@ -148,7 +151,8 @@ def main() -> None:
             rows.append(
                 {
                     "benchmark": f"mean over {len(runs)} runs, {name}: F1/SC at the 3 thresholds",
-                    "value": " ".join(f"{m[i]:.4f}/{m[i + 1]:.4f}" for i in (0, 2, 4)),
+                    "value": " ".join(f"{m[i]:.4f}/{m[i + 1]:.4f}" for i in (0, 2, 4))
+                    + f"; GT length traced for its own hair {100 * m[6]:.1f}% (twice {100 * m[7]:.1f}%)",
                 }
             )
     report(f"footprint_{a.region}", rows, {"runs": meta})
@@ -206,6 +210,10 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         elif a.region in ("beard", "mustache", "stubble"):
             g_abl = rp(g_full, beard=rp(g_full.beard, use_gravity=False))
             arms.append(("ablation: normal-only grounding", full, evidence, g_abl))
+    # doubling within the pixel footprint where it is coarser than the brows' default radius:
+    # a stage I path is only placed to within a pixel of its hair
+    radius = max(DOUBLING_RADIUS_MM, f)
+    reach = radius * DOUBLING_REACH_MM / DOUBLING_RADIUS_MM
     rows, scores = [], {}
     for name, cfg, ev_in, gcfg in arms:
         t = time.perf_counter()
@@ -216,7 +224,8 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         ev = evaluate(s, gt, region=a.region)
         if chain_picture_path is not None and name == "footprint-adapted, directions from the maps":
             chain_picture(s, gt, cap, q, a.region, chain_picture_path)
-        scores[name] = [y for x in ev.scores for y in (x.f1, x.sc)]
+        dbl = doubling(s, gt, radius_mm=radius, reach_mm=reach)
+        scores[name] = [y for x in ev.scores for y in (x.f1, x.sc)] + [dbl.covered, dbl.doubled]
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
         cells += "; P/R at the loosest " + f"{ev.scores[-1].precision:.3f}/{ev.scores[-1].recall:.3f}"
         cells += "; root accuracy " + "/".join(f"{x.root_accuracy:.3f}" for x in ev.scores)
@@ -227,7 +236,8 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
                 f"{s.arc_lengths().sum() / 1e3:.1f} m ({gt.arc_lengths().sum() / 1e3:.1f} m GT), "
                 f"stacked {100 * ev.stacked_share:.1f}% (GT {100 * ev.gt_stacked_share:.1f}%), "
                 f"chained {100 * ev.chained_share:.1f}% of the strands, "
-                f"W1 {ev.length_wasserstein_mm:.2f} mm, {sec:.1f} s",
+                f"W1 {ev.length_wasserstein_mm:.2f} mm, GT length traced for its own hair "
+                f"{100 * dbl.covered:.1f}% (twice {100 * dbl.doubled:.1f}%), {sec:.1f} s",
             }
         )
     bound = stage_one_support(g, gt, a.region, q, footprint_mm=f)
