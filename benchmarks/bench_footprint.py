@@ -42,8 +42,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import report  # noqa: E402
 
 from strandcap.config_overrides import apply_overrides  # noqa: E402
-from strandcap.eval import doubling, evaluate  # noqa: E402
-from strandcap.eval.doubling import DOUBLING_RADIUS_MM, DOUBLING_REACH_MM  # noqa: E402
+from strandcap.eval import doubling, doubling_radius, evaluate  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
@@ -210,10 +209,6 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         elif a.region in ("beard", "mustache", "stubble"):
             g_abl = rp(g_full, beard=rp(g_full.beard, use_gravity=False))
             arms.append(("ablation: normal-only grounding", full, evidence, g_abl))
-    # doubling within the pixel footprint where it is coarser than the brows' default radius:
-    # a stage I path is only placed to within a pixel of its hair
-    radius = max(DOUBLING_RADIUS_MM, f)
-    reach = radius * DOUBLING_REACH_MM / DOUBLING_RADIUS_MM
     rows, scores = [], {}
     for name, cfg, ev_in, gcfg in arms:
         t = time.perf_counter()
@@ -224,7 +219,7 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         ev = evaluate(s, gt, region=a.region)
         if chain_picture_path is not None and name == "footprint-adapted, directions from the maps":
             chain_picture(s, gt, cap, q, a.region, chain_picture_path)
-        dbl = doubling(s, gt, radius_mm=radius, reach_mm=reach)
+        dbl = doubling(s, gt, radius_mm=doubling_radius(f))
         scores[name] = [y for x in ev.scores for y in (x.f1, x.sc)] + [dbl.covered, dbl.doubled]
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
         cells += "; P/R at the loosest " + f"{ev.scores[-1].precision:.3f}/{ev.scores[-1].recall:.3f}"

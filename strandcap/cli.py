@@ -638,6 +638,10 @@ def demo(
             from strandcap.eval.support import SupportBound
 
             typer.echo("stage I " + SupportBound.from_dict(metrics["support"]).summary())
+        if "doubling" in metrics:
+            from strandcap.eval.doubling import Doubling
+
+            typer.echo(Doubling.from_dict(metrics["doubling"]).summary())
         _print_summary(summary, run_dir)
         typer.echo(f"total {time.perf_counter() - t0:.0f} s")
 
@@ -974,11 +978,8 @@ def eval_cmd(
             from strandcap.eval import doubling
 
             dbl = doubling(p, g)
-            typer.echo(
-                f"GT length traced for its own hair: {dbl.covered:.1%} by one strand or more, "
-                f"{dbl.doubled:.1%} by two or more"
-            )
-            record["doubling"] = {"covered": dbl.covered, "doubled": dbl.doubled}
+            typer.echo(dbl.summary())
+            record["doubling"] = dbl.to_dict()
         if gaussians is not None:
             from strandcap.io import read_gaussians
             from strandcap.pipeline import stage_one_support

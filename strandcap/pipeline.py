@@ -390,6 +390,10 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             # how much of the loss is stage I's: the SC a perfect stage II reaches on these Gaussians
             bound = stage_one_support(g, gt, cfg.region, q, cfg.tracing.filter, footprint_mm=footprint)
             record["support"] = bound.to_dict()
+            # hair drawn twice, which F1 and SC do not see, within a pixel where pixels are coarse
+            from strandcap.eval.doubling import doubling, doubling_radius
+
+            record["doubling"] = doubling(s, gt, radius_mm=doubling_radius(footprint)).to_dict()
             write_text_atomic(out / "metrics.json", json.dumps(record, indent=1))
             run.summary["metrics"] = "metrics.json"
         run.write_summary()

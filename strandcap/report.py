@@ -408,6 +408,15 @@ def build_report(
                 f'<p class="note">Stage I {html.escape(line)}: what a stage II that bridged every gap '
                 "and extended nothing would reach from these Gaussians (strandcap.eval.support).</p>"
             )
+        if metrics.get("doubling"):
+            from strandcap.eval.doubling import Doubling
+
+            line = Doubling.from_dict(metrics["doubling"]).summary()
+            parts.append(
+                f'<p class="note">{html.escape(line)}: each strand point is attributed to the GT '
+                "hair it follows, so a hair drawn twice shows here though F1 and SC do not see it "
+                "(strandcap.eval.doubling).</p>"
+            )
         parts.extend(_sc_breakdown_section(metrics.get("sc_breakdown")))
     else:
         parts.append('<p class="note">The capture has no ground truth (gt_strands.npz), so no metrics.</p>')

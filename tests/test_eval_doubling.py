@@ -63,3 +63,22 @@ def test_fast_path_agrees_with_reference():
     assert fast.covered == pytest.approx(ref.covered)
     assert fast.doubled == pytest.approx(ref.doubled)
     assert 0 < fast.doubled < fast.covered < 1
+
+
+def test_a_coarse_footprint_counts_within_a_pixel():
+    from strandcap.eval.doubling import DOUBLING_RADIUS_MM, Doubling, doubling_radius
+
+    assert doubling_radius(None) == DOUBLING_RADIUS_MM
+    assert doubling_radius(0.03) == DOUBLING_RADIUS_MM  # finer pixels keep the default
+    assert doubling_radius(0.22) == pytest.approx(0.22)
+    # a second trace 0.15 mm aside (a 0.22 mm pixel's scatter) counts only within that pixel
+    gt = Strands.from_list([_line(0.0, 0.0, 4.0), _line(1.0, 0.0, 4.0)])
+    pred = Strands.from_list([_line(0.0, 0.0, 4.0), _line(0.15, 0.0, 4.0)])
+    fine, coarse = doubling(pred, gt), doubling(pred, gt, radius_mm=doubling_radius(0.22))
+    assert fine.doubled == pytest.approx(0.0) and fine.radius_mm == DOUBLING_RADIUS_MM
+    assert coarse.doubled == pytest.approx(0.5, abs=0.01) and coarse.radius_mm == pytest.approx(0.22)
+    # the attribution reach scales with the radius: 0.15 mm for 0.06 mm, as before
+    assert doubling(pred, gt, reach_mm=0.15) == fine
+    # a record reads back (metrics.json, the report and the demo read it)
+    assert Doubling.from_dict(coarse.to_dict()) == coarse
+    assert "50.0% by two or more" in coarse.summary() and "0.22 mm" in coarse.summary()

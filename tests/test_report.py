@@ -140,9 +140,14 @@ def test_report_of_a_capture_with_ground_truth_has_the_metric_table(tiny_run, tm
     assert all(sum(b["loss"].values()) == pytest.approx(0.0, abs=1e-9) for b in metrics["sc_breakdown"])
     # the support bound is recorded (its figures are tested in test_eval_support.py)
     assert set(metrics["support"]) >= {"supported_share", "gap_share", "end_share", "bound"}
+    # every GT hair traced once, by itself: covered whole, almost nothing drawn twice (a sample
+    # as near to another hair as to its own may be attributed to either)
+    assert metrics["doubling"]["covered"] == pytest.approx(1.0)
+    assert metrics["doubling"]["doubled"] < 0.02
     page = _check_page(run / "report.html")
     assert "No GT strand loses any of its length to SC" in page
     assert "Stage I support bound SC" in page
+    assert "by two or more" in page
     assert "no ground truth" not in page and "ground truth" in page
     assert page.count("1.000") >= 3
 

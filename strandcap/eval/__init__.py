@@ -6,7 +6,7 @@ Never imports ``strandcap.stages``: the judge does not depend on the method it j
 
 from strandcap.eval.breakdown import SCBreakdown, format_breakdown, sc_breakdown
 from strandcap.eval.by_region import evaluate_by_region
-from strandcap.eval.doubling import Doubling, doubling
+from strandcap.eval.doubling import Doubling, doubling, doubling_radius
 from strandcap.eval.metrics import THRESHOLDS, Evaluation, ThresholdScore, evaluate, format_table
 
 __all__ = [
@@ -16,6 +16,7 @@ __all__ = [
     "SCBreakdown",
     "ThresholdScore",
     "doubling",
+    "doubling_radius",
     "evaluate",
     "evaluate_by_region",
     "format_breakdown",

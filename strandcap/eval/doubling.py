@@ -22,7 +22,7 @@ the tests compare it with.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -43,10 +43,33 @@ ATTRIBUTION_CANDIDATES = 8
 @dataclass
 class Doubling:
     """Fractions of the GT length (samples) covered for their own hair once or more, and twice
-    or more (see the module docstring)."""
+    or more (see the module docstring), within ``radius_mm`` of the GT hair."""
 
     covered: float
     doubled: float
+    radius_mm: float = DOUBLING_RADIUS_MM
+
+    def summary(self) -> str:
+        return (
+            f"GT length traced for its own hair (within {self.radius_mm:.2f} mm): {self.covered:.1%} "
+            f"by one strand or more, {self.doubled:.1%} by two or more"
+        )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Doubling:
+        return cls(float(d["covered"]), float(d["doubled"]), float(d.get("radius_mm", DOUBLING_RADIUS_MM)))
+
+
+def doubling_radius(footprint_mm: float | None) -> float:
+    """The radius to count doubling within for a stage I result whose pixel covers
+    ``footprint_mm`` at the hair: :data:`DOUBLING_RADIUS_MM`, or the footprint where that is
+    coarser (stage I places a path only to within a pixel of its hair)."""
+    if footprint_mm is None or not np.isfinite(footprint_mm):
+        return DOUBLING_RADIUS_MM
+    return max(DOUBLING_RADIUS_MM, float(footprint_mm))
 
 
 def _attribute(pp, pt, gtree, gt_tan, gid, reach: float, angle_deg: float, k: int) -> np.ndarray:
@@ -110,18 +133,22 @@ def doubling(
     gt: Strands,
     radius_mm: float = DOUBLING_RADIUS_MM,
     angle_deg: float = DOUBLING_ANGLE_DEG,
-    reach_mm: float = DOUBLING_REACH_MM,
+    reach_mm: float | None = None,
     spacing_mm: float = DOUBLING_SPACING_MM,
     reference: bool = False,
 ) -> Doubling:
     """The share of ``gt``'s length covered for its own hair by one or more strands of ``pred``,
-    and by two or more (mm throughout). ``reference``: the plain per-sample version (all pairs;
-    small inputs only), which the tests compare the fast path with."""
+    and by two or more (mm throughout). ``reach_mm`` (attribution's reach) defaults to
+    ``radius_mm`` scaled as :data:`DOUBLING_REACH_MM` is to :data:`DOUBLING_RADIUS_MM` (0.15 mm
+    for 0.06 mm). ``reference``: the plain per-sample version (all pairs; small inputs only),
+    which the tests compare the fast path with."""
+    if reach_mm is None:
+        reach_mm = radius_mm * DOUBLING_REACH_MM / DOUBLING_RADIUS_MM
     if not gt.n_strands or not pred.n_strands:
-        return Doubling(0.0, 0.0)
+        return Doubling(0.0, 0.0, radius_mm)
     gp, gt_tan, gid = _samples(gt.resample(spacing=spacing_mm))
     pp, pt, sid = _samples(pred.resample(spacing=spacing_mm))
     count = (_per_sample_reference if reference else _per_sample)(
         pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm
     )
-    return Doubling(float(np.mean(count >= 1)), float(np.mean(count >= 2)))
+    return Doubling(float(np.mean(count >= 1)), float(np.mean(count >= 2)), float(radius_mm))
