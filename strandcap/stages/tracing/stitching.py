@@ -239,8 +239,17 @@ class StitchConfig:
 #: to stage I (0.9952 -> 0.9954), F1 as high or higher. Lateral weighting gained on the clean
 #: grooms but cost F1 on the calibrated ones, so lashes keep it off. Every arm's figures:
 #: benchmarks/README.md, thirtieth session.
+#: Eyebrows measure the directions at a junction over 1 mm (``junction_window_mm``, 1.5 mm
+#: elsewhere): nearer the junction, and a strand down to 1 mm long may take part (it must be
+#: as long as the window), where brow hairs are short and cross often. Paired against 1.5 mm
+#: (``bench_tracing.py arms``, thirty-third session), SC at 0.1 / 0.2 / 0.5 mm: the five
+#: stage-I-like brows +0.0036 / +0.0021 / +0.0003 (ahead 5 / 5 / 3), three calibrated to
+#: stage I +0.0063 / +0.0036 / +0.0007 (3 / 3 / 3), F1 within 0.0004, the share of hair
+#: traced twice unchanged; the three demo brows' real stage I output +0.0030 / +0.0017 /
+#: +0.0007. 0.75 mm gained more on the grooms but lost 0.0012 at 0.5 mm on the demos; 1.25 mm
+#: gained less.
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
+    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09, junction_window_mm=1.0),
     "eyelash": StitchConfig(
         isolated_length_mm=1.0,
         corner_deg=60.0,
