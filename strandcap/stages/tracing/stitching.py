@@ -128,7 +128,17 @@ class StitchConfig:
         junction_margin_mm: j must lie at least this far from both of A's ends (both pieces
             are real strands, not a ragged end that TipLink and OverlapMerge handle).
         junction_window_mm: the directions at j (A's two pieces) and at B's end are measured
-            over this length.
+            over this length, and B must be at least this long. 1 mm (1.5 mm until the
+            thirty-third session): nearer the junction, and strands down to 1 mm long take part,
+            where brow hairs are short and cross often. Paired against 1.5 mm (``bench_tracing.py
+            arms``), SC at the region's three thresholds: ten stage-I-like brows +0.0040 /
+            +0.0025 / +0.0004 (ahead on 10 / 10 / 8), three calibrated to stage I +0.0063 /
+            +0.0036 / +0.0007 (3 / 3 / 3), the three demo brows' real stage I output +0.0030 /
+            +0.0017 / +0.0007; dense beard +0.0008 / +0.0001 / +0.0001, long beard (33,500
+            hairs, two grooms) +0.0019 / +0.0006 / +0.0006; eyelash, mustache and stubble
+            within 0.0002. F1 moved by at most 0.0004 and the share of hair traced twice
+            (``strandcap.eval.doubling``) not at all. 0.75 mm gained more on the stage-I-like
+            brows but lost 0.0012 at 0.5 mm on the demo brows; 1.25 mm gained less.
         junction_angle_deg: largest turn from B's end into the piece it takes.
         junction_gain_deg: A's own turn at j must exceed B's turn by at least this much.
         junction_ahead_mm: B's end also meets an interior point j of A that lies ahead of it,
@@ -180,7 +190,7 @@ class StitchConfig:
     overlap_neighbours: int = 12
     junction_mm: float = 0.3
     junction_margin_mm: float = 1.0
-    junction_window_mm: float = 1.5
+    junction_window_mm: float = 1.0
     junction_angle_deg: float = 15.0
     junction_gain_deg: float = 8.0
     junction_ahead_mm: float = 0.0
@@ -239,17 +249,8 @@ class StitchConfig:
 #: to stage I (0.9952 -> 0.9954), F1 as high or higher. Lateral weighting gained on the clean
 #: grooms but cost F1 on the calibrated ones, so lashes keep it off. Every arm's figures:
 #: benchmarks/README.md, thirtieth session.
-#: Eyebrows measure the directions at a junction over 1 mm (``junction_window_mm``, 1.5 mm
-#: elsewhere): nearer the junction, and a strand down to 1 mm long may take part (it must be
-#: as long as the window), where brow hairs are short and cross often. Paired against 1.5 mm
-#: (``bench_tracing.py arms``, thirty-third session), SC at 0.1 / 0.2 / 0.5 mm: the five
-#: stage-I-like brows +0.0036 / +0.0021 / +0.0003 (ahead 5 / 5 / 3), three calibrated to
-#: stage I +0.0063 / +0.0036 / +0.0007 (3 / 3 / 3), F1 within 0.0004, the share of hair
-#: traced twice unchanged; the three demo brows' real stage I output +0.0030 / +0.0017 /
-#: +0.0007. 0.75 mm gained more on the grooms but lost 0.0012 at 0.5 mm on the demos; 1.25 mm
-#: gained less.
 STITCH_PRESETS = {
-    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09, junction_window_mm=1.0),
+    "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
     "eyelash": StitchConfig(
         isolated_length_mm=1.0,
         corner_deg=60.0,
