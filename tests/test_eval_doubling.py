@@ -46,7 +46,12 @@ def test_empty_sets():
     assert doubling(gt, empty).doubled == 0.0
 
 
-def test_fast_path_agrees_with_reference():
+@pytest.mark.parametrize("chunk", [None, 37])  # 37: the pair search split across strands
+def test_fast_path_agrees_with_reference(chunk, monkeypatch):
+    if chunk:
+        import importlib  # the package's name ``doubling`` is the function
+
+        monkeypatch.setattr(importlib.import_module("strandcap.eval.doubling"), "PAIR_CHUNK", chunk)
     rng = np.random.default_rng(3)
     hairs, pred = [], []
     for i in range(12):

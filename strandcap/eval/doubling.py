@@ -38,6 +38,8 @@ DOUBLING_REACH_MM = 0.15
 DOUBLING_SPACING_MM = 0.05
 #: GT samples considered per predicted sample when attributing it to a hair
 ATTRIBUTION_CANDIDATES = 8
+#: predicted samples whose pairs within the radius are found at a time
+PAIR_CHUNK = 250_000
 
 
 @dataclass
@@ -97,13 +99,19 @@ def _per_sample(pp, pt, sid, gp, gt_tan, gid, radius_mm, angle_deg, reach_mm) ->
     pp, sid, hair = pp[keep], sid[keep], hair[keep]
     if not len(pp):
         return np.zeros(len(gp), np.int64)
-    pairs = cKDTree(pp).sparse_distance_matrix(gtree, radius_mm, output_type="ndarray")
-    p, g = pairs["i"], pairs["j"]
-    own = hair[p] == gid[g]
-    g, strand = g[own], sid[p[own]]
-    # distinct (GT sample, predicted strand) pairs, then strands per GT sample
+    # distinct (GT sample, predicted strand) pairs, then strands per GT sample. The raw pairs
+    # are found a chunk of predicted samples at a time: within a pixel-sized radius each GT
+    # sample meets several samples of every strand near it, and a dense beard's raw pairs
+    # would not fit in memory at once.
     n_strands = int(sid.max()) + 1
-    key = np.unique(g.astype(np.int64) * n_strands + strand)
+    keys = []
+    for lo in range(0, len(pp), PAIR_CHUNK):
+        hi = min(lo + PAIR_CHUNK, len(pp))
+        pairs = cKDTree(pp[lo:hi]).sparse_distance_matrix(gtree, radius_mm, output_type="ndarray")
+        p, g = pairs["i"] + lo, pairs["j"]
+        own = hair[p] == gid[g]
+        keys.append(np.unique(g[own].astype(np.int64) * n_strands + sid[p[own]]))
+    key = np.unique(np.concatenate(keys))
     return np.bincount(key // n_strands, minlength=len(gp))
 
 
