@@ -639,7 +639,7 @@ def demo(
 
             typer.echo("stage I " + SupportBound.from_dict(metrics["support"]).summary())
         if "doubling" in metrics:
-            from strandcap.eval.doubling import Doubling
+            from strandcap.eval import Doubling
 
             typer.echo(Doubling.from_dict(metrics["doubling"]).summary())
         _print_summary(summary, run_dir)

@@ -381,7 +381,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         # evaluation against the ground truth a synthetic capture carries, then the report
         gt_path = Path(capture_path) / "gt_strands.npz"
         if gt_path.exists():
-            from strandcap.eval import evaluate, sc_breakdown
+            from strandcap.eval import doubling, doubling_radius, evaluate, sc_breakdown
             from strandcap.io import read_strands
 
             gt = read_strands(gt_path)
@@ -391,8 +391,6 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
             bound = stage_one_support(g, gt, cfg.region, q, cfg.tracing.filter, footprint_mm=footprint)
             record["support"] = bound.to_dict()
             # hair drawn twice, which F1 and SC do not see, within a pixel where pixels are coarse
-            from strandcap.eval.doubling import doubling, doubling_radius
-
             record["doubling"] = doubling(s, gt, radius_mm=doubling_radius(footprint)).to_dict()
             write_text_atomic(out / "metrics.json", json.dumps(record, indent=1))
             run.summary["metrics"] = "metrics.json"

@@ -409,7 +409,7 @@ def build_report(
                 "and extended nothing would reach from these Gaussians (strandcap.eval.support).</p>"
             )
         if metrics.get("doubling"):
-            from strandcap.eval.doubling import Doubling
+            from strandcap.eval import Doubling
 
             line = Doubling.from_dict(metrics["doubling"]).summary()
             parts.append(

@@ -15,9 +15,9 @@ the covered share. One that draws hairs twice raises the doubled share as much o
 covered 89.6% -> 90.7%, doubled 3.1% -> 4.2%).
 
 Both sets are resampled every ``spacing_mm``. :func:`doubling` is vectorised: KD-tree
-queries for the attribution and the pairs within ``radius_mm``, then a sort over the (GT
-sample, strand) pairs. ``doubling(..., reference=True)`` is the plain per-sample version
-the tests compare it with.
+queries for the attribution and the pairs within ``radius_mm`` (a chunk of predicted samples
+at a time), then a sort over the distinct (GT sample, strand) pairs. ``doubling(...,
+reference=True)`` is the plain per-sample version the tests compare it with.
 """
 
 from __future__ import annotations
