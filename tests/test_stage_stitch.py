@@ -1,5 +1,7 @@
 """Stage II.3 TipLink: a strand split in three is stitched back into one; crossings are not."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -259,6 +261,55 @@ def test_junction_cleanup_reaches_a_kink_ahead_of_an_end_that_stops_short():
     assert n == 0
     _, n = junction_cleanup(Strands.from_list([a, b]), StitchConfig(junction_ahead_mm=1.0))
     assert n == 0  # the junction is 1.5 mm ahead
+
+
+def _corner_with_hook(stub_len=1.0, hook=0.2, bend_deg=50.0):
+    """A hair goes down -z for ``stub_len`` mm to a corner at the origin, then on for 3 mm
+    along a direction ``bend_deg`` away: the stub B ends at the corner; strand A traced the
+    rest from its far end and overshot the corner by ``hook`` mm."""
+    u = np.array([0.0, -np.sin(np.radians(bend_deg)), -np.cos(np.radians(bend_deg))])
+    b = _line([0, 0, stub_len], [0, 0, 0])
+    a = np.concatenate([_line(-hook * u, [0, 0, 0]), _line([0, 0, 0], 3.0 * u)[1:]])
+    return a, b, u
+
+
+def test_hook_join_gives_a_stub_the_strand_that_overshot_its_corner():
+    """B's end lies on A 0.2 mm from A's end, where B turns 50 deg into A's long piece and 130
+    deg into the hook: one strand from B's far end to A's far end, without the hook. TipLink
+    alone cannot join them (the ends lie side by side), nor can junction clean-up (the corner
+    is within its margin of A's end)."""
+    from strandcap.stages.tracing.stitching import hook_join
+
+    a, b, u = _corner_with_hook()
+    cfg = StitchConfig(junction_mm=0.2, corner_deg=60.0, corner_mm=0.5, hook_mm=0.3, hook_stub_mm=1.5)
+    s = Strands.from_list([a, b])
+    assert stitch(s, replace(cfg, hook_mm=0.0)).n_strands == 2
+    joined, n = hook_join(s, cfg)
+    assert n == 1 and joined.n_strands == 1
+    p = joined.strand(0)
+    ends = sorted([p[0], p[-1]], key=lambda x: x[2])
+    assert np.allclose(ends[1], [0, 0, 1.0], atol=1e-6) and np.allclose(ends[0], 3.0 * u, atol=1e-6)
+    assert np.min(np.linalg.norm(p - (-0.2 * u), axis=1)) > 0.05  # the hook is gone
+    assert joined.arc_lengths()[0] == pytest.approx(4.0, abs=0.02)
+    assert stitch(s, cfg).n_strands == 1
+
+
+def test_hook_join_leaves_long_strands_straight_runs_and_far_corners_alone():
+    from strandcap.stages.tracing.stitching import hook_join
+
+    cfg = StitchConfig(junction_mm=0.2, hook_mm=0.3, hook_stub_mm=1.5)
+    a, b, _ = _corner_with_hook(stub_len=2.0)  # B is no stub
+    assert hook_join(Strands.from_list([a, b]), cfg)[1] == 0
+    assert hook_join(Strands.from_list([a, b]), replace(cfg, hook_stub_mm=0.0))[1] == 1  # any length
+    a, b, _ = _corner_with_hook(hook=0.6)  # the corner lies 0.6 mm in from A's end
+    assert hook_join(Strands.from_list([a, b]), cfg)[1] == 0
+    a, b, _ = _corner_with_hook(bend_deg=75.0)  # sharper than hook_angle_deg
+    assert hook_join(Strands.from_list([a, b]), cfg)[1] == 0
+    a, b, _ = _corner_with_hook()
+    assert hook_join(Strands.from_list([a, b]), replace(cfg, hook_mm=0.0))[1] == 0
+    beside = b + [0.1, 0.0, 0.0]  # B's end 0.1 mm beside the corner: within 0.2 mm, not 0.05
+    assert hook_join(Strands.from_list([a, beside]), cfg)[1] == 1
+    assert hook_join(Strands.from_list([a, beside]), replace(cfg, hook_ball_mm=0.05))[1] == 0
 
 
 def test_junction_candidates_match_all_pairs():

@@ -169,6 +169,20 @@ class StitchConfig:
             short traces outright instead loses the fragments TipLink joins (eyelash SC at
             0.5 mm 0.973 against 0.984 with every trace under 0.8 mm dropped). 0: off.
         isolated_mm: how near another strand a short strand must come to be kept.
+        hook_mm: hook join (strandcap's; 0: off): an end of strand B within ``hook_ball_mm`` of
+            a point j of strand A that lies at most this far from one of A's ends, where B
+            runs on into A's long piece (within ``hook_angle_deg``, and straighter by
+            ``junction_gain_deg`` than into A's short piece, the hook), is joined to the long
+            piece and the hook is dropped. Where a hair turns sharply, the path traced from
+            one side overshoots the corner by a step or a few while the hair's other piece,
+            traced from the other side, ends on it: a lash whose root piece goes down from the
+            lid and then curls out is left as a 0.6-1 mm stub at the lid beside a lash whose
+            root floats at the bend. The two ends lie side by side, so TipLink's gap test (the
+            gap must run on from both ends) cannot see it, and junction clean-up wants j at
+            least ``junction_margin_mm`` from A's ends. See ``STITCH_PRESETS``.
+        hook_angle_deg: largest turn from B's end into A's long piece.
+        hook_stub_mm: B must be at most this long (0: any length).
+        hook_ball_mm: B's end must lie within this of j (0: ``junction_mm``).
     """
 
     link_mm: float = 2.0
@@ -201,6 +215,10 @@ class StitchConfig:
     swap_angle_deg: float = 15.0
     isolated_length_mm: float = 0.0
     isolated_mm: float = 1.0
+    hook_mm: float = 0.0
+    hook_angle_deg: float = 60.0
+    hook_stub_mm: float = 0.0
+    hook_ball_mm: float = 0.0
 
 
 #: Region presets: every region links over 2 mm (the default; on the brows and lashes, where a
@@ -249,9 +267,19 @@ class StitchConfig:
 #: to stage I (0.9952 -> 0.9954), F1 as high or higher. Lateral weighting gained on the clean
 #: grooms but cost F1 on the calibrated ones, so lashes keep it off. Every arm's figures:
 #: benchmarks/README.md, thirtieth session.
+#: Eyelashes also join a root stub to the strand that overshot its corner (``hook_mm`` 0.2,
+#: stubs up to 1.5 mm): 2-5 lashes a groom were left as a 0.6-1 mm stub at the lid beside a
+#: strand whose root floated at the bend. Twelve stage-I-like lash grooms, paired against off:
+#: SC +0.0005 / +0.0007 / +0.0005 (ahead on 9 / 8 / 11), eight calibrated to stage I +0.0012 /
+#: +0.0012 / +0.0009 (6 / 7 / 8), F1 higher at every threshold, strands 1.023x -> 1.014x the
+#: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and 45 or 75 deg scored within 0.0003 of it; on
+#: the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm), so they keep it off
+#: (benchmarks/README.md, thirty-fourth session).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
     "eyelash": StitchConfig(
+        hook_mm=0.2,
+        hook_stub_mm=1.5,
         isolated_length_mm=1.0,
         corner_deg=60.0,
         corner_mm=0.5,
@@ -936,6 +964,75 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     return Strands.concatenate([s[~busy], Strands.from_list(joined + kept)]), len(joined)
 
 
+def hook_join(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
+    """One round of hook joins (see :class:`StitchConfig` ``hook_mm``): ``(strands, number of
+    joins)``. Each strand takes part in at most one join per round, the largest gains first
+    (B's turn into the hook minus its turn into the long piece)."""
+    if cfg.hook_mm <= 0 or cfg.junction_mm <= 0 or s.n_strands < 2:
+        return s, 0
+    n = s.n_strands
+    pts = s.points.astype(np.float64)
+    o = s.offsets
+    sid = np.repeat(np.arange(n), s.counts)
+    arc = polyline.cumulative_arc_length(s.points, o)
+    length = arc[o[1:] - 1]
+    seg = polyline.segment_lengths(s.points, o)
+    seg = seg[seg > 0]
+    if not len(seg):
+        return s, 0
+    spacing = float(np.median(seg))
+    m = max(1, int(round(cfg.junction_window_mm / spacing)))
+    local = np.arange(len(pts)) - o[:-1][sid]
+    last = s.counts[sid] - 1 - local  # points after this one on its strand
+    from_tail = length[sid] - arc
+    # j is past A's end point (a hook of one segment at least), within hook_mm of it, and A's
+    # long piece beyond j is at least the direction window long
+    near_head = (local >= 1) & (arc <= cfg.hook_mm) & (last >= m) & (from_tail >= cfg.junction_window_mm)
+    near_tail = (last >= 1) & (from_tail <= cfg.hook_mm) & (local >= m) & (arc >= cfg.junction_window_mm)
+    near_head &= ~near_tail  # a strand shorter than both reaches has no long piece
+    cand = np.flatnonzero(near_head | near_tail)
+    if not len(cand):
+        return s, 0
+    pos, out = strand_ends(s, cfg.tangent_mm)
+    e, j = junction_candidates(pos, pts[cand], cfg.hook_ball_mm or cfg.junction_mm)
+    j = cand[j]
+    keep = sid[j] != e // 2
+    if cfg.hook_stub_mm > 0:
+        keep &= length[e // 2] <= cfg.hook_stub_mm
+    e, j = e[keep], j[keep]
+    if not len(e):
+        return s, 0
+    head = near_head[j]
+    long_end = np.where(head, j + m, j - m)
+    hook_end = np.where(head, o[:-1][sid[j]], o[1:][sid[j]] - 1)
+    taken = polyline.unit(pts[long_end] - pts[j])  # into A's long piece
+    hook = polyline.unit(pts[hook_end] - pts[j])  # along the hook to A's end
+    ob = out[e]
+    b_turn = np.degrees(np.arccos(np.clip(np.sum(ob * taken, 1), -1.0, 1.0)))
+    hook_turn = np.degrees(np.arccos(np.clip(np.sum(ob * hook, 1), -1.0, 1.0)))
+    in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -(
+        cfg.hook_ball_mm or cfg.junction_mm
+    )  # j is not behind B's end
+    gain = hook_turn - b_turn
+    good = (b_turn <= cfg.hook_angle_deg) & (gain >= cfg.junction_gain_deg) & in_front
+    e, j, head, gain = e[good], j[good], head[good], gain[good]
+    if not len(e):
+        return s, 0
+    busy = np.zeros(n, bool)
+    joined = []
+    for k in np.lexsort((j, e, -gain)).tolist():
+        b, a = int(e[k] // 2), int(sid[j[k]])
+        if busy[a] or busy[b]:
+            continue
+        busy[a] = busy[b] = True
+        pb = s.strand(b) if e[k] % 2 == 1 else s.strand(b)[::-1]  # B ends where it meets A
+        pa = s.strand(a)
+        i = int(j[k] - o[a])
+        piece = pa[i:] if head[k] else pa[: i + 1][::-1]
+        joined.append(np.concatenate(_fill_gaps([pb, piece], spacing)))
+    return Strands.concatenate([s[~busy], Strands.from_list(joined)]), len(joined)
+
+
 #: crossing-swap passes after the rounds (a strand takes part in one swap per pass)
 SWAP_PASSES = 3
 
@@ -1098,11 +1195,12 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
     for _ in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg, reach)
         s, _ = junction_cleanup(s, cfg)
+        s, hooks = hook_join(s, cfg)
         s, links = tip_link_round(s, cfg)
         s, merges = overlap_merge(s, cfg, reach)
         # re-paired junctions do not extend the rounds: on the dense beard counting them added
         # a fourth round (+20% time) that changed F1 / SC by nothing
-        if pruned + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
+        if pruned + hooks + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
     made = None
     for _ in range(SWAP_PASSES):
