@@ -914,19 +914,10 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     round, the largest gains first (A's turn at j minus B's turn into the taken piece)."""
     if cfg.junction_mm <= 0 or s.n_strands < 2:
         return s, 0
-    n = s.n_strands
-    pts = s.points.astype(np.float64)
-    o = s.offsets
-    sid = np.repeat(np.arange(n), s.counts)
-    arc = polyline.cumulative_arc_length(s.points, o)
-    length = arc[o[1:] - 1]
-    seg = polyline.segment_lengths(s.points, o)
-    seg = seg[seg > 0]
-    if not len(seg):
+    geo = _junction_geometry(s, cfg.junction_window_mm)
+    if geo is None:
         return s, 0
-    spacing = float(np.median(seg))
-    m = max(1, int(round(cfg.junction_window_mm / spacing)))
-    local = np.arange(len(pts)) - o[:-1][sid]
+    pts, o, sid, arc, length, spacing, m, local = geo
     interior = (arc >= cfg.junction_margin_mm) & (length[sid] - arc >= cfg.junction_margin_mm)
     interior &= (local >= m) & (s.counts[sid] - 1 - local >= m)
     cand = np.flatnonzero(interior)
@@ -948,17 +939,47 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     forward = np.sum(ob * ahead_pt, 1) >= np.sum(ob * behind_pt, 1)
     taken = np.where(forward[:, None], ahead_pt, behind_pt)  # the piece of A that B would take
     left = np.where(forward[:, None], behind_pt, ahead_pt)  # the piece A keeps
-    a_turn = np.degrees(np.arccos(np.clip(-np.sum(left * taken, 1), -1.0, 1.0)))
-    b_turn = np.degrees(np.arccos(np.clip(np.sum(ob * taken, 1), -1.0, 1.0)))
+    a_turn = _turn_deg(-left, taken)
+    b_turn = _turn_deg(ob, taken)
     in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -cfg.junction_mm  # j is not behind B's end
     gain = a_turn - b_turn
     good = (b_turn <= cfg.junction_angle_deg) & (gain >= cfg.junction_gain_deg) & in_front
     e, j, forward, gain = e[good], j[good], forward[good], gain[good]
     if not len(e):
         return s, 0
-    busy = np.zeros(n, bool)
+    return _take_pieces(s, e, j, forward, gain, spacing, keep_rest=True)
+
+
+def _junction_geometry(s: Strands, window_mm: float):
+    """Per point of ``s``: ``(points (P, 3) float64, offsets, strand (P,), arc length (P,),
+    strand lengths (S,), spacing (the median segment), window in points, index in its
+    strand (P,))``; None without a segment of positive length."""
+    pts = s.points.astype(np.float64)
+    o = s.offsets
+    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    arc = polyline.cumulative_arc_length(s.points, o)
+    seg = polyline.segment_lengths(s.points, o)
+    seg = seg[seg > 0]
+    if not len(seg):
+        return None
+    spacing = float(np.median(seg))
+    m = max(1, int(round(window_mm / spacing)))
+    return pts, o, sid, arc, arc[o[1:] - 1], spacing, m, np.arange(len(pts)) - o[:-1][sid]
+
+
+def _turn_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between unit vectors ``a`` and ``b`` (both ``(K, 3)``), degrees."""
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, 1), -1.0, 1.0)))
+
+
+def _take_pieces(s: Strands, e, j, forward, gain, spacing: float, keep_rest: bool) -> tuple[Strands, int]:
+    """Strand B (the strand of end ``e``) takes strand A's piece from point ``j`` on, towards
+    A's tail where ``forward``, else its head; ``keep_rest``: A keeps its other piece, else it
+    is dropped. Each strand takes part once, the largest ``gain`` first (fixed tie order)."""
+    sid = polyline.strand_index(s.offsets)
+    o = s.offsets
+    busy = np.zeros(s.n_strands, bool)
     joined, kept = [], []
-    # fixed tie order, then the largest gains first
     for k in np.lexsort((j, e, -gain)).tolist():
         b, a = int(e[k] // 2), int(sid[j[k]])
         if busy[a] or busy[b]:
@@ -969,7 +990,8 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
         i = int(j[k] - o[a])
         piece = pa[i:] if forward[k] else pa[: i + 1][::-1]
         joined.append(np.concatenate(_fill_gaps([pb, piece], spacing)))
-        kept.append(pa[: i + 1] if forward[k] else pa[i:])
+        if keep_rest:
+            kept.append(pa[: i + 1] if forward[k] else pa[i:])
     return Strands.concatenate([s[~busy], Strands.from_list(joined + kept)]), len(joined)
 
 
@@ -979,19 +1001,10 @@ def hook_join(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     (B's turn into the hook minus its turn into the long piece)."""
     if cfg.hook_mm <= 0 or cfg.junction_mm <= 0 or s.n_strands < 2:
         return s, 0
-    n = s.n_strands
-    pts = s.points.astype(np.float64)
-    o = s.offsets
-    sid = np.repeat(np.arange(n), s.counts)
-    arc = polyline.cumulative_arc_length(s.points, o)
-    length = arc[o[1:] - 1]
-    seg = polyline.segment_lengths(s.points, o)
-    seg = seg[seg > 0]
-    if not len(seg):
+    geo = _junction_geometry(s, cfg.junction_window_mm)
+    if geo is None:
         return s, 0
-    spacing = float(np.median(seg))
-    m = max(1, int(round(cfg.junction_window_mm / spacing)))
-    local = np.arange(len(pts)) - o[:-1][sid]
+    pts, o, sid, arc, length, spacing, m, local = geo
     last = s.counts[sid] - 1 - local  # points after this one on its strand
     from_tail = length[sid] - arc
     # j is past A's end point (a hook of one segment at least), within hook_mm of it, and A's
@@ -1017,29 +1030,15 @@ def hook_join(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     taken = polyline.unit(pts[long_end] - pts[j])  # into A's long piece
     hook = polyline.unit(pts[hook_end] - pts[j])  # along the hook to A's end
     ob = out[e]
-    b_turn = np.degrees(np.arccos(np.clip(np.sum(ob * taken, 1), -1.0, 1.0)))
-    hook_turn = np.degrees(np.arccos(np.clip(np.sum(ob * hook, 1), -1.0, 1.0)))
-    in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -(
-        cfg.hook_ball_mm or cfg.junction_mm
-    )  # j is not behind B's end
+    b_turn = _turn_deg(ob, taken)
+    hook_turn = _turn_deg(ob, hook)
+    ball = cfg.hook_ball_mm or cfg.junction_mm
+    in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -ball  # j is not behind B's end
     gain = hook_turn - b_turn
     good = (b_turn <= cfg.hook_angle_deg) & (gain >= cfg.junction_gain_deg) & in_front
-    e, j, head, gain = e[good], j[good], head[good], gain[good]
-    if not len(e):
+    if not good.any():
         return s, 0
-    busy = np.zeros(n, bool)
-    joined = []
-    for k in np.lexsort((j, e, -gain)).tolist():
-        b, a = int(e[k] // 2), int(sid[j[k]])
-        if busy[a] or busy[b]:
-            continue
-        busy[a] = busy[b] = True
-        pb = s.strand(b) if e[k] % 2 == 1 else s.strand(b)[::-1]  # B ends where it meets A
-        pa = s.strand(a)
-        i = int(j[k] - o[a])
-        piece = pa[i:] if head[k] else pa[: i + 1][::-1]
-        joined.append(np.concatenate(_fill_gaps([pb, piece], spacing)))
-    return Strands.concatenate([s[~busy], Strands.from_list(joined)]), len(joined)
+    return _take_pieces(s, e[good], j[good], head[good], gain[good], spacing, keep_rest=False)
 
 
 #: crossing-swap passes after the rounds (a strand takes part in one swap per pass)
