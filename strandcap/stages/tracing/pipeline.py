@@ -252,7 +252,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     0.018 at 0.5 mm and root accuracy 0.07; lateral weighting with sigma 0.05 or 0.2 mm cost
     F1 and SC at every threshold; angular weighting with sigma 6 deg cost SC 0.022 on the
     eyebrow demo and 0.004 on the beard patch, whose directions scatter by about 14 deg).
-    Junction clean-up in stitching is off too (and with its ball the lashes' hook join): it
+    Junction clean-up in stitching is off too (and with it the hook join): it
     re-pairs strands where one kinks, and at such footprints the kinks are the directions'
     scatter (on the beard demo it cost SC 0.004-0.005);
     so is TipLink's corner allowance (``StitchConfig.corner_deg``, measured at fine pixels only),

@@ -179,7 +179,8 @@ class StitchConfig:
             lid and then curls out is left as a 0.6-1 mm stub at the lid beside a lash whose
             root floats at the bend. The two ends lie side by side, so TipLink's gap test (the
             gap must run on from both ends) cannot see it, and junction clean-up wants j at
-            least ``junction_margin_mm`` from A's ends. See ``STITCH_PRESETS``.
+            least ``junction_margin_mm`` from A's ends. Off where junction clean-up is
+            (``junction_mm`` 0, as at coarse footprints). See ``STITCH_PRESETS``.
         hook_angle_deg: largest turn from B's end into A's long piece.
         hook_stub_mm: B must be at most this long (0: any length).
         hook_ball_mm: B's end must lie within this of j (0: ``junction_mm``).
@@ -272,8 +273,8 @@ class StitchConfig:
 #: strand whose root floated at the bend. Twelve stage-I-like lash grooms, paired against off:
 #: SC +0.0005 / +0.0007 / +0.0005 (ahead on 9 / 8 / 11), eight calibrated to stage I +0.0012 /
 #: +0.0012 / +0.0009 (6 / 7 / 8), F1 higher at every threshold, strands 1.023x -> 1.014x the
-#: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and 45 or 75 deg scored within 0.0003 of it; on
-#: the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm), so they keep it off
+#: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and turns of 45 or 75 deg gained 0.0000-0.0016,
+#: none more on both sets; on the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm), so they keep it off
 #: (benchmarks/README.md, thirty-fourth session).
 #: Beards join hooks too, of up to 0.3 mm (about one tracing step) with B's end within 0.15 mm
 #: of the corner (``hook_ball_mm``) and no limit on B's length: where a long beard's hair lies
@@ -1207,7 +1208,8 @@ def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
         s, links = tip_link_round(s, cfg)
         s, merges = overlap_merge(s, cfg, reach)
         # re-paired junctions do not extend the rounds: on the dense beard counting them added
-        # a fourth round (+20% time) that changed F1 / SC by nothing
+        # a fourth round (+20% time) that changed F1 / SC by nothing; hook joins, like links,
+        # leave new ends that the next round may join
         if pruned + hooks + links + merges <= cfg.min_change_fraction * max(s.n_strands, 1):
             break
     made = None
