@@ -274,8 +274,8 @@ class StitchConfig:
 #: SC +0.0005 / +0.0007 / +0.0005 (ahead on 9 / 8 / 11), eight calibrated to stage I +0.0012 /
 #: +0.0012 / +0.0009 (6 / 7 / 8), F1 higher at every threshold, strands 1.023x -> 1.014x the
 #: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and turns of 45 or 75 deg gained 0.0000-0.0016,
-#: none more on both sets; on the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm), so they keep it off
-#: (benchmarks/README.md, thirty-fourth session).
+#: none more on both sets; on the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm),
+#: so they keep it off (benchmarks/README.md, thirty-fourth session).
 #: Beards join hooks too, of up to 0.3 mm (about one tracing step) with B's end within 0.15 mm
 #: of the corner (``hook_ball_mm``) and no limit on B's length: where a long beard's hair lies
 #: down on the skin, the path from one side overshoots the corner. Paired against off, the
