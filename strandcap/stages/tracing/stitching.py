@@ -276,15 +276,16 @@ class StitchConfig:
 #: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and turns of 45 or 75 deg gained 0.0000-0.0016,
 #: none more on both sets; on the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm),
 #: so they keep it off (benchmarks/README.md, thirty-fourth session).
-#: Beards join hooks too, of up to 0.3 mm (about one tracing step) with B's end within 0.15 mm
+#: Beards join hooks too, of up to 0.3 mm (about one tracing step) with B's end within 0.1 mm
 #: of the corner (``hook_ball_mm``) and no limit on B's length: where a long beard's hair lies
-#: down on the skin, the path from one side overshoots the corner. Paired against off, the
-#: long beard (5,000 hairs, two grooms) +0.0020 / +0.0033 / +0.0032 (2 / 2 / 2), strands 1.134x
-#: -> 1.107x the GT's, F1 unchanged; the dense beard (three) +0.0001 / +0.0005 / +0.0003. The
-#: lashes' 0.2 mm ball, 0.3 mm here, gained more on the long beard (+0.0043 at 1 mm / 90 deg)
-#: but lost 0.0049 at 0.5 mm on the dense beard; 0.1 mm gained less; hooks of 0.45-0.9 mm, or 45
-#: deg, lost on the dense beard. The mustache keeps it off (-0.0009 / +0.0000 / +0.0001 with
-#: 0.15 mm, +0.0001 / 0 / 0 with 0.1 mm).
+#: down on the skin, the path from one side overshoots the corner. Paired against off, SC at
+#: the three thresholds: long beard of 5,000 hairs (two grooms) +0.0014 / +0.0023 / +0.0022 (2 /
+#: 2 / 2), strands 1.134x -> 1.118x the GT's; the 4.2M-Gaussian long beard (33,500 hairs)
+#: +0.0000 / +0.0005 / +0.0005; dense beard (three) +0.0002 / +0.0003 / +0.0002 (3 / 3 / 2); F1
+#: within 0.0001. A 0.15 mm ball gained more on the 5,000 hairs (+0.0032 at 1 mm / 90 deg) but
+#: lost 0.0010 at 0.5 mm on the 33,500; the beards' 0.3 mm junction ball gained +0.0043 there and
+#: lost 0.0049 on the dense beard; hooks of 0.45-0.9 mm, or 45 deg, lost on the dense beard. The
+#: mustache keeps it off (+0.0001 / 0 / 0 with 0.1 mm, -0.0009 / 0 / +0.0001 with 0.15 mm).
 STITCH_PRESETS = {
     "eyebrow": StitchConfig(link_mm=3.0, junction_ahead_mm=2.5, swap_mm=0.09),
     "eyelash": StitchConfig(
@@ -297,7 +298,7 @@ STITCH_PRESETS = {
         junction_mm=0.2,
         swap_mm=0.09,
     ),
-    "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0, hook_mm=0.3, hook_ball_mm=0.15),
+    "beard": StitchConfig(link_mm=3.0, coarse_link_mm=2.0, hook_mm=0.3, hook_ball_mm=0.1),
     "mustache": StitchConfig(link_mm=3.0, coarse_link_mm=2.0),
     "stubble": StitchConfig(),
 }
