@@ -949,7 +949,7 @@ def junction_cleanup(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     e, j, forward, gain = e[good], j[good], forward[good], gain[good]
     if not len(e):
         return s, 0
-    return _take_pieces(s, e, j, forward, gain, spacing, keep_rest=True)
+    return _take_pieces(s, sid, e, j, forward, gain, spacing, keep_rest=True)
 
 
 def _junction_geometry(s: Strands, window_mm: float):
@@ -958,7 +958,7 @@ def _junction_geometry(s: Strands, window_mm: float):
     strand (P,))``; None without a segment of positive length."""
     pts = s.points.astype(np.float64)
     o = s.offsets
-    sid = np.repeat(np.arange(s.n_strands), s.counts)
+    sid = polyline.strand_index(o)
     arc = polyline.cumulative_arc_length(s.points, o)
     seg = polyline.segment_lengths(s.points, o)
     seg = seg[seg > 0]
@@ -974,11 +974,13 @@ def _turn_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.sum(a * b, 1), -1.0, 1.0)))
 
 
-def _take_pieces(s: Strands, e, j, forward, gain, spacing: float, keep_rest: bool) -> tuple[Strands, int]:
+def _take_pieces(
+    s: Strands, sid, e, j, forward, gain, spacing: float, keep_rest: bool
+) -> tuple[Strands, int]:
     """Strand B (the strand of end ``e``) takes strand A's piece from point ``j`` on, towards
     A's tail where ``forward``, else its head; ``keep_rest``: A keeps its other piece, else it
-    is dropped. Each strand takes part once, the largest ``gain`` first (fixed tie order)."""
-    sid = polyline.strand_index(s.offsets)
+    is dropped. ``sid``: each point's strand. Each strand takes part once, the largest
+    ``gain`` first (fixed tie order)."""
     o = s.offsets
     busy = np.zeros(s.n_strands, bool)
     joined, kept = [], []
@@ -1018,7 +1020,8 @@ def hook_join(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     if not len(cand):
         return s, 0
     pos, out = strand_ends(s, cfg.tangent_mm)
-    e, j = junction_candidates(pos, pts[cand], cfg.hook_ball_mm or cfg.junction_mm)
+    ball = cfg.hook_ball_mm or cfg.junction_mm
+    e, j = junction_candidates(pos, pts[cand], ball)
     j = cand[j]
     keep = sid[j] != e // 2
     if cfg.hook_stub_mm > 0:
@@ -1034,13 +1037,12 @@ def hook_join(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     ob = out[e]
     b_turn = _turn_deg(ob, taken)
     hook_turn = _turn_deg(ob, hook)
-    ball = cfg.hook_ball_mm or cfg.junction_mm
     in_front = np.sum((pts[j] - pos[e]) * ob, 1) >= -ball  # j is not behind B's end
     gain = hook_turn - b_turn
     good = (b_turn <= cfg.hook_angle_deg) & (gain >= cfg.junction_gain_deg) & in_front
     if not good.any():
         return s, 0
-    return _take_pieces(s, e[good], j[good], head[good], gain[good], spacing, keep_rest=False)
+    return _take_pieces(s, sid, e[good], j[good], head[good], gain[good], spacing, keep_rest=False)
 
 
 #: crossing-swap passes after the rounds (a strand takes part in one swap per pass)
