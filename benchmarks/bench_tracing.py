@@ -23,7 +23,7 @@ too): what stages II+III lose on the grooms' geometry alone. The scale rows run 
 process (its own peak RSS) on a beard of ~1M Gaussians and a long beard of ~4.2M, print per-step
 timings and score the long beard too. The calibrated rows (``CALIBRATED``) take the generator's
 two defects that differ most from strandcap's own stage I at the paper's pixel size and set them
-to what that stage I gives (benchmarks/README.md, sixteenth session): fewer missing stretches,
+to what that stage I gives (benchmarks/HISTORY.md, sixteenth session): fewer missing stretches,
 noisier axes. Every quality row also gives stage I's support bound (``strandcap.eval.support``).
 The ablations end with opacity weighting paired over ``OPACITY_SEEDS`` eyebrow grooms (mean
 difference and its standard error), on the default generator and on one whose fainter needles err

@@ -11,7 +11,7 @@ strands do.
 
 :func:`doubling` gives both as fractions of the GT length. A lever that recovers hairs raises
 the covered share. One that draws hairs twice raises the doubled share as much or more
-(benchmarks/README.md, thirty-second session: a thinner brow suppression cylinder, 0.05 mm,
+(benchmarks/HISTORY.md, thirty-second session: a thinner brow suppression cylinder, 0.05 mm,
 covered 89.6% -> 90.7%, doubled 3.1% -> 4.2%).
 
 Both sets are resampled every ``spacing_mm``. :func:`doubling` is vectorised: KD-tree

@@ -11,7 +11,7 @@ each strand's two end points are always counted, so points every d weigh each en
 hair as a seventh of it, where a partly matched end is most of what SC loses. Counted every d
 (``subdivisions=1``, strandcap before 2026-12-22), SC at the loosest threshold read 0.004-0.0045
 lower on the stage-I-like eyebrow, eyelash, dense and long beard; with 10 subdivisions it reads
-within 0.0003 of 25 (benchmarks/README.md, twenty-sixth session). A strand set scored against
+within 0.0003 of 25 (benchmarks/HISTORY.md, twenty-sixth session). A strand set scored against
 itself scores 1 exactly: each counted point lies on its own segment, with its tangent there.
 
 - precision: fraction of predicted points that match ground truth;

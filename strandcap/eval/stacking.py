@@ -5,7 +5,7 @@ one more chance for some strand to cover it. A groomer does: the stacked copy re
 twice as dense and collides with itself in simulation. The *stacked share* of a set of strands
 is the fraction of its length within ``radius_mm`` of another of its strands' polylines with
 tangents within ``angle_deg``. Hairs of a real groom touch only here and there (the synthetic
-grooms: 0.2-3% at 0.03 mm); a tracer that retraces hairs shows far more (benchmarks/README.md,
+grooms: 0.2-3% at 0.03 mm); a tracer that retraces hairs shows far more (benchmarks/HISTORY.md,
 eighteenth session).
 
 Both sides are the strands resampled every ``spacing_mm`` (so no segment is longer than that,

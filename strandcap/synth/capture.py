@@ -37,7 +37,7 @@ CHIN_PATCH = (0.0, -95.0, 28.0, 15.0)
 #: The middle of the left eyebrow: the ~520 strands rooted within 15 mm of it, for the
 #: eyebrow demo. At 512 px a pixel covers 0.11 mm at the hair, where single brow hairs resolve
 #: (the paper's photographs: about 0.06 mm); both brows at 512 px give 0.30 mm, where seven
-#: other hairs lie within 0.5 mm of each one (benchmarks/README.md, "demo footprint").
+#: other hairs lie within 0.5 mm of each one (benchmarks/HISTORY.md, "demo footprint").
 BROW_PATCH = (31.0, 14.0, 12.0, 15.0)
 
 #: Patches by name, for ``--patch`` on the command line.

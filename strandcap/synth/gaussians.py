@@ -50,7 +50,7 @@ class StageILikeConfig:
             direction_noise_deg: the paper's observation that fainter needles lie further off
             the centreline with larger axis errors (appendix "Stage II: Gaussian Filtering").
             0 (the default): errors independent of opacity. Strandcap's own stage I shows a
-            weak position relation (benchmarks/README.md, sixteenth session).
+            weak position relation (benchmarks/HISTORY.md, sixteenth session).
     """
 
     spacing_mm: float = 0.3

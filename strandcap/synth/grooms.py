@@ -45,7 +45,7 @@ class GroomStyle:
             each other, so those lying on the skin share one sheet 0.15 mm above it (0.3-8.5% of a
             groom's length lies within 0.03 mm of another hair, parallel). 1 removes that, but
             its lifts move one segment end at a time and bend hairs sharply where they cross
-            (benchmarks/README.md, twentieth session).
+            (benchmarks/HISTORY.md, twentieth session).
         slide: a hair the skin or another hair pushes back loses the part of its direction that
             points into the skin, so it slides along it, and hairs curl toward the skin nearest
             them rather than toward their root's. Default False, the generator the benchmarks
@@ -332,7 +332,7 @@ def root_clearance(arc, rise, height: float = SKIN_CLEARANCE_MM) -> np.ndarray:
     the eyebrow, against its 8-18 deg elevation: the stage-I-like brow's strands, which run
     along the hair, missed the kinked segment at SC's angle thresholds (evaluated without each
     GT hair's first point, SC rose from 0.807 / 0.875 / 0.967 to 0.838 / 0.899 / 0.973;
-    benchmarks/README.md, twenty-first session)."""
+    benchmarks/HISTORY.md, twenty-first session)."""
     return height * (1.0 - np.exp(-np.asarray(arc, np.float64) * rise / height))
 
 

@@ -92,7 +92,7 @@ class DensifyConfig:
             iterations; 0.8 is the 3000-iteration preset's 2400. Without it, the demo's
             1500-iteration run densified to its end (stop 2400): stopping at 1200 gave 75k
             Gaussians instead of 87k, 4% less stage I time and the same held-out IoU, and
-            F1 / SC 0.960 / 0.840 against 0.957 / 0.835 (benchmarks/README.md).
+            F1 / SC 0.960 / 0.840 against 0.957 / 0.835 (benchmarks/HISTORY.md).
         grad_threshold: clone / split Gaussians whose mean screen-space gradient (in
             normalised device units, as 3DGS) exceeds this (3DGS: 2e-4).
         split_scale_fraction: split (instead of clone) when the largest scale exceeds this
@@ -150,7 +150,7 @@ class GaussianStageConfig:
             uses 0.3; 0.1 is Mip-Splatting's 2D filter, close to a pixel's box filter
             (variance 1/12), which is how the mattes integrate sub-pixel hairs. On the eyebrow
             demo 0.3 / 0.15 / 0.1 / 0.05 gave held-out IoU 0.820 / 0.875 / 0.887 / 0.875 and
-            SC at 0.5 mm 0.873 / 0.914 / 0.932 / 0.931 (benchmarks/README.md).
+            SC at 0.5 mm 0.873 / 0.914 / 0.932 / 0.931 (benchmarks/HISTORY.md).
         holdout_every: every n-th view is held out for evaluation (0 = none).
         checkpoint_every: save a resumable checkpoint this often (iterations).
         seed: initialisation and view-order seed.

@@ -12,7 +12,7 @@ On the synthetic long beard (33,500 hairs, stage-I-like input) the traced strand
 86% of the hair's length; with tip continuation 92%, and the length distribution's W1 error fell
 from 4.6 to 2.7 mm. Only about half of the added length stays on the hair the strand's tip was
 on: 55-56% within 0.5 mm on the beards, 83% on the eyelash. The rest follows a neighbouring hair
-of the same flow, within 1 mm (benchmarks/README.md, fourteenth session). On the eyebrow, whose
+of the same flow, within 1 mm (benchmarks/HISTORY.md, fourteenth session). On the eyebrow, whose
 traces are already too long, the eyebrow rule leaves it off.
 """
 

@@ -47,7 +47,7 @@ class TraceConfig:
             stretch is kept only if alive support follows. A strand that runs beside another
             for a while thus stays one strand instead of breaking where its neighbour's
             cylinder emptied the field (synthetic eyebrow SC at 0.5 mm: 0.896 without, 0.910
-            with 10 mm, all else equal; benchmarks/README.md). Most of that gain was paths
+            with 10 mm, all else equal; benchmarks/HISTORY.md). Most of that gain was paths
             running along a strand traced already (see ``retrace_mm``, which now stops them):
             with it, bridging adds 0.001 SC to the stage-I-like eyebrow. 0 stops at the first
             empty set.
@@ -71,7 +71,7 @@ class TraceConfig:
             0.986 / 0.987 -> 0.946 / 0.987 / 0.988, long beard with 33,500 hairs 0.928 -> 0.932
             at 1 mm), but on the one real beard at a fine footprint (the beard demo at 512 px,
             0.11 mm pixels) it cost SC 0.948 / 0.991 / 0.992 -> 0.943 / 0.990 / 0.990; on the
-            eyelash and stubble it changed nothing or cost 0.002 (benchmarks/README.md,
+            eyelash and stubble it changed nothing or cost 0.002 (benchmarks/HISTORY.md,
             fifteenth session).
         retrace_mm: a bridged step (see ``bridge_mm``) that lands within this of the path of
             the strand that consumed the points it follows, across that path, ends the path
@@ -92,7 +92,7 @@ class TraceConfig:
             of ``bench_tracing.py subjects`` the mean SC rose by 0.003 / 0.003 / 0.002, at 0.5 mm
             on every groom, F1 unchanged; with stage I's noisier axes (``CALIBRATED``, three
             grooms) by 0.016 / 0.011 / 0.003. On the eyelash (four grooms) it was mixed and on
-            the beards it changed nothing or cost up to 0.0014 (benchmarks/README.md,
+            the beards it changed nothing or cost up to 0.0014 (benchmarks/HISTORY.md,
             twenty-third session). 0: off (eq. 8's direction).
     """
 
@@ -119,7 +119,7 @@ class TraceConfig:
 #: (bench_tracing) it raised the eyebrow's SC from 0.660 / 0.767 / 0.925 to 0.708 / 0.806 / 0.942,
 #: the dense beard's from 0.866 / 0.967 / 0.970 to 0.877 / 0.970 / 0.973 and the eyelash's from
 #: 0.925 to 0.929 at 0.1 mm; where a path lost its hair, it had most often gone on along a hair
-#: crossing it at 10-30 deg, inside tau_a (benchmarks/README.md).
+#: crossing it at 10-30 deg, inside tau_a (benchmarks/HISTORY.md).
 TRACE_PRESETS = {
     # dense brows: neighbouring strands lie ~0.1 mm apart, so a thinner suppression cylinder;
     # tau_a 20 deg: brow hairs cross at 20-25 deg, and with junction clean-up in stitching the
@@ -131,7 +131,7 @@ TRACE_PRESETS = {
     # join the pieces. Stage-I-like eyebrow SC 0.747 / 0.837 / 0.959 -> 0.785 / 0.860 / 0.965;
     # the eyebrow demo's stage I output 0.646 / 0.776 / 0.942 -> 0.662 / 0.785 / 0.946 with
     # 628 strands instead of 805 (GT 524). The shift limit alone cost that demo SC 0.005 at
-    # 0.5 mm (benchmarks/README.md, fifteenth session).
+    # 0.5 mm (benchmarks/HISTORY.md, fifteenth session).
     # 20 deg again since stitching's exact overlap test and the root fix in the synthetic grooms
     # (twenty-first session): stage-I-like eyebrow SC 0.824 / 0.894 / 0.972 -> 0.829 / 0.898 /
     # 0.975; real stage I output, 25 -> 20 deg: the 1024-px brow 0.798 / 0.868 / 0.963 -> 0.806 /
@@ -158,7 +158,7 @@ TRACE_PRESETS = {
     "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     # eyelash tau_a 30 deg with stitching's narrower junction ball, wider swap and 35 deg links
-    # (``STITCH_PRESETS``; figures in benchmarks/README.md, thirtieth session). Traces down to
+    # (``STITCH_PRESETS``; figures in benchmarks/HISTORY.md, thirtieth session). Traces down to
     # 0.25 mm kept (was 0.4): TipLink joins the short pieces by a lash's gaps, and stitching's
     # isolated-strand test drops the floaters. Twelve stage-I-like lash grooms: SC +0.0032 /
     # +0.0026 / +0.0017, ahead on 12 / 12 / 11, F1 higher at every threshold; eight calibrated to

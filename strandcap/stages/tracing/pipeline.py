@@ -261,7 +261,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     grounded strands are smoothed along their length over :data:`SMOOTH_PX` pixels. The
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
-    Measured on the demo captures at 512 px (benchmarks/README.md, bench_footprint). Finer
+    Measured on the demo captures at 512 px (benchmarks/HISTORY.md, bench_footprint). Finer
     footprints return ``cfg`` unchanged; coarser ones than
     :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are adapted as for that footprint.
     """

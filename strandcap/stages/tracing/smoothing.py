@@ -41,7 +41,7 @@ class SmoothConfig:
 #: F1, SC at the tightest threshold without -> with: eyebrow (0.3 mm) 0.865, 0.640 -> 0.887,
 #: 0.660 (0.6 mm: 0.879, 0.663); eyelash (0.15 mm) 0.934, 0.916 -> 0.956, 0.925 (0.1 mm: 0.950,
 #: 0.922); dense beard (0.3 mm) 0.990, 0.862 -> 0.992, 0.866. The looser thresholds move by at
-#: most +0.007. The widths were then swept over the paper's subject counts (benchmarks/README.md,
+#: most +0.007. The widths were then swept over the paper's subject counts (benchmarks/HISTORY.md,
 #: 2026-12-22), F1 / SC at 0.1 mm and 10 deg by sigma: eyebrow, mean of 5 grooms, 0.3 mm 0.9279
 #: / 0.8280, 0.45 mm 0.9283 / 0.8295, 0.6 mm 0.9268 / 0.8288 (the real-capture demo's eyebrow
 #: 0.818 / 0.690, 0.824 / 0.696, 0.823 / 0.697; 1 mm 0.798 / 0.681); eyelash, mean of 4,

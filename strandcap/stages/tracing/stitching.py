@@ -66,12 +66,12 @@ class StitchConfig:
             0.963 -> 0.807 / 0.875 / 0.967 (1,525 -> 1,609 strands for 2,400 hairs), dense beard
             0.940 / 0.984 / 0.986 -> 0.945 / 0.985 / 0.987 (18,782 -> 19,861 strands for 20,000;
             hair length 0.98x -> 1.03x the GT's), eyelash 0.988 -> 0.989, long beard (5,000)
-            0.938 -> 0.939 at the loosest threshold (benchmarks/README.md, twenty-first session).
+            0.938 -> 0.939 at the loosest threshold (benchmarks/HISTORY.md, twenty-first session).
         min_overlap_points: OverlapMerge fuses two strands whose ends run together over at
             least this many points.
         overlap_neighbours: the overlap tests look at each point's this many nearest points
             (itself and its own strand's included) within reach. 12, the value every figure in
-            benchmarks/README.md was measured with: on the eyebrow demo, taking every point
+            benchmarks/HISTORY.md was measured with: on the eyebrow demo, taking every point
             within reach pruned to 5,969 strands and F1 / SC 0.889 / 0.778, against 7,606 and
             0.903 / 0.783 (dense coarse traces hold many near-duplicates, and the nearer ones
             are the better aligned). That was with the vertex test ``enclosed_mm`` describes;
@@ -111,7 +111,7 @@ class StitchConfig:
             hairs, length W1 4.35 -> 3.01 mm) at F1 / SC 0.876 / 0.779, 0.954 / 0.854, 0.996 /
             0.960 -> 0.882 / 0.772, 0.959 / 0.852, 0.996 / 0.960; on the stage-I-like eyebrow
             22.2% -> 14.4% at SC 0.782 / 0.856 / 0.963 -> 0.777 / 0.852 / 0.960. A TipLink reach
-            of 2 mm instead of 3 costs more SC for less (benchmarks/README.md, nineteenth
+            of 2 mm instead of 3 costs more SC for less (benchmarks/HISTORY.md, nineteenth
             session). At 512 px stage I leaves more gaps: 8.0% -> 5.3%, but 587 strands for 524
             hairs and SC at 0.5 mm 0.931 -> 0.924, so it stays off by default.
         handover_reach_mm: how far beyond an end its outward line is looked along (four
@@ -267,7 +267,7 @@ class StitchConfig:
 #: mm 0.9913 -> 0.9922) and checked on eight others (0.9905 -> 0.9908) and on eight calibrated
 #: to stage I (0.9952 -> 0.9954), F1 as high or higher. Lateral weighting gained on the clean
 #: grooms but cost F1 on the calibrated ones, so lashes keep it off. Every arm's figures:
-#: benchmarks/README.md, thirtieth session.
+#: benchmarks/HISTORY.md, thirtieth session.
 #: Eyelashes also join a root stub to the strand that overshot its corner (``hook_mm`` 0.2,
 #: stubs up to 1.5 mm): 2-5 lashes a groom were left as a 0.6-1 mm stub at the lid beside a
 #: strand whose root floated at the bend. Twelve stage-I-like lash grooms, paired against off:
@@ -275,7 +275,7 @@ class StitchConfig:
 #: +0.0012 / +0.0009 (6 / 7 / 8), F1 higher at every threshold, strands 1.023x -> 1.014x the
 #: GT's. Hooks of 0.3 mm, stubs of 1.0-2.0 mm and turns of 45 or 75 deg gained 0.0000-0.0016,
 #: none more on both sets; on the brows it lost (0.3 mm, stubs to 1.2 mm: -0.0015 at 0.5 mm),
-#: so they keep it off (benchmarks/README.md, thirty-fourth session).
+#: so they keep it off (benchmarks/HISTORY.md, thirty-fourth session).
 #: Beards join hooks too, of up to 0.3 mm (about one tracing step) with B's end within 0.1 mm
 #: of the corner (``hook_ball_mm``) and no limit on B's length: where a long beard's hair lies
 #: down on the skin, the path from one side overshoots the corner. Paired against off, SC at
