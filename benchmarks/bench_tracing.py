@@ -758,11 +758,16 @@ finally:
 
 
 def scale(skin):
+    # the inputs (about 400 MB of .ply) go when the row is done
+    with tempfile.TemporaryDirectory(prefix="strandcap-scale-") as tmp:
+        return _scale_rows(skin, Path(tmp))
+
+
+def _scale_rows(skin, work: Path):
     from strandcap.io import read_strands, write_gaussians, write_mesh
 
     rows = []
     q = MeshQuery(skin)
-    work = Path(tempfile.mkdtemp(prefix="strandcap-scale-"))
     write_mesh(skin, work / "head.obj")
     cases = [
         ("beard ~1M", "beard", {"count": 26000}, 60.0),

@@ -194,7 +194,7 @@ def synth(
         str | None,
         typer.Option(
             help="'X Y Z R' (mm): keep the strands rooted within R of that head point and frame the "
-            "cameras on them; 'brow' or 'chin' for the demos' patches; 'none' (default) for the "
+            "cameras on them; 'brow', 'glabella' or 'chin' for the demos' patches; 'none' (default) for the "
             "whole region."
         ),
     ] = None,
@@ -542,8 +542,9 @@ def demo(
         str | None,
         typer.Option(
             help="What the cameras frame: 'X Y Z R' (mm, the strands rooted within R of that head "
-            "point), 'brow' or 'chin', or 'none' for the whole region (both brows or the whole "
-            "beard; coarser pixels). Default: 'brow' for the eyebrow, 'chin' for the beard."
+            "point), 'brow', 'glabella' (the brow's inner end) or 'chin', or 'none' for the whole "
+            "region (both brows or the whole beard; coarser pixels). Default: 'brow' for the "
+            "eyebrow, 'chin' for the beard."
         ),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
