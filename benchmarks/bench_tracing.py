@@ -140,11 +140,15 @@ def support_text(g, gt, hair, q) -> tuple[str, dict]:
     return "; " + b.summary(), b.to_dict()
 
 
-def pipeline(g, skin, q, hair, tracing=None, grounding=None):
-    """Stage II + III; returns strands and per-step seconds."""
+def pipeline(g, skin, q, hair, tracing=None, grounding=None, traced: dict | None = None):
+    """Stage II + III; returns strands and per-step seconds. ``traced``, where given, gets the
+    stage II strands before grounding under ``"strands"`` (what a grounding ablation must start
+    from: grounded strands have their roots on the mesh already)."""
     steps = {}
     tcfg = tracing or TracingConfig(region=hair)
     s = trace_gaussians(g, skin, tcfg, q, on_step=lambda n, sec, _: steps.__setitem__(n, sec))
+    if traced is not None:
+        traced["strands"] = s
     t = time.perf_counter()
     s = ground(s, skin, GRAVITY, grounding or GroundingConfig(region=hair), q)
     steps["ground"] = time.perf_counter() - t
@@ -612,7 +616,7 @@ def ablations(skin, q):
     # "+ unreliable": the generator with the paper's faint, badly oriented Gaussians added
     # (StageILikeConfig.unreliable_fraction), the population opacity weighting is meant for
     cases = [(groom, unreliable) for unreliable in (False, True) for groom in ("beard", "eyebrow")]
-    traced = {}  # groom -> (full method's strands, GT), for the grounding ablations
+    traced = {}  # groom -> (full method's stage II strands before grounding, GT), for stage III's ablations
     for groom, unreliable in cases:
         hair = STYLES[groom].hair_type
         gt = make_groom(groom, skin, seed=0)
@@ -632,7 +636,8 @@ def ablations(skin, q):
                 region=hair, trace=replace(preset, crossing_aware=False)
             )
         for name, tcfg in variants.items():
-            s, steps = pipeline(g, skin, q, hair, tracing=tcfg)
+            ungrounded = {}
+            s, steps = pipeline(g, skin, q, hair, tracing=tcfg, traced=ungrounded)
             ev = evaluate(s, gt, region=hair)
             rows.append(
                 {
@@ -644,7 +649,7 @@ def ablations(skin, q):
                 }
             )
             if name == "full method" and not unreliable:
-                traced[groom] = (s, gt)
+                traced[groom] = (ungrounded["strands"], gt)
     rows += opacity_over_seeds(skin, q)
     # stage III ablations: gravity for beards, projection for eyebrows near the glabella
     s, gt = traced["beard"]
@@ -652,7 +657,8 @@ def ablations(skin, q):
         "gravity-blended reference (full)": BeardGroundingConfig(),
         "normal-only reference": BeardGroundingConfig(use_gravity=False),
     }.items():
-        out = ground(s.reverse(), skin, GRAVITY, GroundingConfig(region="beard", beard=cfg), q)
+        out = ground(s, skin, GRAVITY, GroundingConfig(region="beard", beard=cfg), q)
+        out = smooth_after_grounding(out, TracingConfig(region="beard"))
         ev = evaluate(out, gt, region="beard")
         tag = "gravity" if cfg.use_gravity else "normal"
         picture(
@@ -667,7 +673,9 @@ def ablations(skin, q):
         )
         rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
     gt_flat = make_groom("eyebrow", skin, seed=0, elevation_deg=(2.0, 6.0))
-    flat, _ = pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow")
+    flat_traced = {}
+    pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow", traced=flat_traced)
+    flat = flat_traced["strands"]
     for (s, gt), brow in ((traced["eyebrow"], "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
         rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
     return rows
@@ -723,7 +731,9 @@ def eyebrow_grounding_rows(s, gt, skin, q, brow):
     rows = []
     for name, method in {"projection (full)": "projection", "3D proximity": "proximity"}.items():
         cfg = GroundingConfig(region="eyebrow", eyebrow=EyebrowGroundingConfig(method=method))
-        out = ground(s.reverse(), skin, GRAVITY, cfg, q)
+        # from the traced strands, whose ends are as stage II left them: grounded ones already
+        # have a root snapped onto the mesh, which 3D proximity would then always pick
+        out = smooth_after_grounding(ground(s, skin, GRAVITY, cfg, q), TracingConfig(region="eyebrow"))
         sub, sub_gt = glabella_subset(out, skin, gt)
         picture(
             out,
