@@ -673,9 +673,8 @@ def ablations(skin, q):
         )
         rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
     gt_flat = make_groom("eyebrow", skin, seed=0, elevation_deg=(2.0, 6.0))
-    flat_traced = {}
-    pipeline(gaussians_from_strands(gt_flat, skin, seed=0), skin, q, "eyebrow", traced=flat_traced)
-    flat = flat_traced["strands"]
+    g_flat = gaussians_from_strands(gt_flat, skin, seed=0)
+    flat = trace_gaussians(g_flat, skin, TracingConfig(region="eyebrow"), q)
     for (s, gt), brow in ((traced["eyebrow"], "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
         rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
     return rows
