@@ -41,9 +41,9 @@ CHIN_PATCH = (0.0, -95.0, 28.0, 15.0)
 BROW_PATCH = (31.0, 14.0, 12.0, 15.0)
 
 #: The inner end of the left eyebrow, by the glabella: the ~270 strands rooted within 10 mm of
-#: it (x 0-20 mm, the brow's innermost third). Hairs there grow upward and lie close to
-#: the skin along their whole length, so the end nearer the skin is not always the root; the paper's
-#: projection grounding is for them (its section 3.3, Fig. ablation).
+#: it (x 0-20 mm, the brow's innermost third). Hairs there grow upward and lie close to the
+#: skin along their whole length, so the end nearer the skin is not always the root; the
+#: paper's projection grounding is for them (its section 3.3, Fig. ablation).
 GLABELLA_PATCH = (10.0, 12.0, 25.0, 10.0)
 
 #: Patches by name, for ``--patch`` on the command line.
