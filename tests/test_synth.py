@@ -65,6 +65,23 @@ def test_every_eyebrow_face_is_on_the_front_surface(skin, query):
     )
 
 
+def test_lashes_grow_from_the_lid_front_and_stay_out_of_the_eyeballs(skin):
+    from strandcap.synth.head import submesh
+
+    full = load_head(skin_only=False)
+    names = list(full.region_names)
+    eyes = MeshQuery(submesh(full, np.isin(full.face_regions, [names.index("eye_l"), names.index("eye_r")])))
+    s = make_groom("eyelash", skin, seed=0)
+    # before 2026-12-24 half the lashes were rooted on the lids' inner faces, which turn back
+    # toward the eyeball, and grew through it: hidden in every photograph
+    assert np.all(eyes.closest(s.points.astype(np.float64)).signed_distance > 0.0)
+    assert np.all(skin.normal_at(s.root_face, s.root_bary)[:, 2] > 0.0)
+    upper = np.isin(s.root_face, area_faces(skin, ("upper_lid_l", "upper_lid_r")))
+    assert upper.mean() == pytest.approx(2 / 3)  # half as many lower lashes
+    rise = (s.tips - s.roots)[:, 1]
+    assert np.mean(rise[upper] > 0) > 0.9 and np.mean(rise[~upper] < 0) > 0.9  # up and down
+
+
 def test_eyebrow_inner_strands_rise_and_tail_points_down(skin):
     s = make_groom("eyebrow", skin, seed=0, count=1500)
     d = s.tips - s.roots

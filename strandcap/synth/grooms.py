@@ -372,13 +372,23 @@ def _push_out(p, q: MeshQuery, min_clearance, prev, prev_normals, max_move) -> n
     return normals
 
 
+#: Lash roots sit on lid faces whose normal has at least this +Z (out of the face) component.
+MARGIN_FACING = 0.2
+
+
 def _lid_margin_roots(mesh: HeadMesh, style: GroomStyle, rng):
     """Eyelash roots in rows along the lid margins (the lid faces nearest the eye opening)."""
     out_f, out_b = [], []
     per = style.count // 4
     centres = mesh.triangles().mean(1)
+    # the smooth normal a root gets anywhere on the face: the least +Z of its corners'
+    facing = mesh.vertex_normals[mesh.faces][:, :, 2].min(1)
     for name in ("upper_lid_l", "upper_lid_r", "lower_lid_l", "lower_lid_r"):
         faces = area_faces(mesh, (name,))
+        # the lid's front: its inner face turns back toward the eyeball, and lashes grown
+        # along that face's normal go into the eye
+        front = faces[facing[faces] >= MARGIN_FACING]
+        faces = front if front.size else faces
         if faces.size == 0:
             continue
         c = centres[faces]
