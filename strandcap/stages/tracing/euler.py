@@ -163,6 +163,12 @@ TRACE_PRESETS = {
     # isolated-strand test drops the floaters. Twelve stage-I-like lash grooms: SC +0.0032 /
     # +0.0026 / +0.0017, ahead on 12 / 12 / 11, F1 higher at every threshold; eight calibrated to
     # stage I: SC +0.0014 / +0.0011 / +0.0004, F1 -0.0008 at 0.1 mm (thirty-second session).
+    # Lateral weighting 0.05 mm as for the other regions, since the synthetic lashes no longer
+    # grow through the eyeballs (thirty-sixth session): all of a lid's lashes now fan out from
+    # its front, closer together, where the path drifted to the mean of neighbouring lashes.
+    # Twelve stage-I-like lash grooms SC +0.0095 / +0.0055 / +0.0013 (ahead 12 / 12 / 10), eight
+    # calibrated to stage I +0.0074 / +0.0049 / +0.0008 (8 / 8 / 6), the first real stage I lash
+    # output (a 150-lash patch, 0.065 mm pixels) +0.014 / +0.007 / +0.001; 0.03 mm gained as much.
     "eyelash": TraceConfig(
         step_mm=0.1,
         radius_mm=0.12,
@@ -170,6 +176,7 @@ TRACE_PRESETS = {
         cylinder_mm=0.06,
         min_crossing_mm=0.5,
         min_strand_mm=0.25,
+        lateral_sigma_mm=0.05,
         angular_sigma_deg=6.0,
     ),
 }
