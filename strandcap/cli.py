@@ -194,8 +194,8 @@ def synth(
         str | None,
         typer.Option(
             help="'X Y Z R' (mm): keep the strands rooted within R of that head point and frame the "
-            "cameras on them; 'brow', 'glabella' or 'chin' for the demos' patches; 'none' (default) for the "
-            "whole region."
+            "cameras on them; 'brow', 'glabella', 'chin' or 'lid' for the demos' patches; 'none' "
+            "(default) for the whole region."
         ),
     ] = None,
     gaussians: Annotated[bool, typer.Option(help="Also write stage-I-like gaussians.ply.")] = True,
@@ -536,15 +536,19 @@ def reconstruct(
 @app.command()
 def demo(
     region: Annotated[
-        str, typer.Option(help="eyebrow (a patch of the left brow) or beard (a patch on the chin).")
+        str,
+        typer.Option(
+            help="eyebrow (a patch of the left brow), beard (a patch on the chin) or eyelash (the "
+            "left upper lid's lashes)."
+        ),
     ] = "eyebrow",
     patch: Annotated[
         str | None,
         typer.Option(
             help="What the cameras frame: 'X Y Z R' (mm, the strands rooted within R of that head "
-            "point), 'brow', 'glabella' (the brow's inner end) or 'chin', or 'none' for the whole "
-            "region (both brows or the whole beard; coarser pixels). Default: 'brow' for the "
-            "eyebrow, 'chin' for the beard."
+            "point), 'brow', 'glabella' (the brow's inner end), 'chin' or 'lid', or 'none' for the "
+            "whole region (both brows, the whole beard or all four lids; coarser pixels). Default: "
+            "'brow' for the eyebrow, 'chin' for the beard, 'lid' for the eyelash."
         ),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Folder (default ./strandcap-demo-REGION).")] = None,
@@ -574,9 +578,10 @@ def demo(
         from strandcap.synth.capture import SynthConfig, synthesize, write_synth_capture
         from strandcap.synth.render import RenderConfig
 
-        if region not in ("eyebrow", "beard"):
-            raise StrandcapError(f"unknown demo region {region!r}; use eyebrow or beard")
-        where = _parse_patch(patch if patch is not None else ("chin" if region == "beard" else "brow"))
+        default_patch = {"eyebrow": "brow", "beard": "chin", "eyelash": "lid"}
+        if region not in default_patch:
+            raise StrandcapError(f"unknown demo region {region!r}; use eyebrow, beard or eyelash")
+        where = _parse_patch(patch if patch is not None else default_patch[region])
         if spp < 1:
             raise StrandcapError(f"--spp {spp}: expected at least 1 sample per pixel")
         folder = out or Path(f"strandcap-demo-{region}")

@@ -93,10 +93,10 @@ def test_synth_rejects_a_bad_patch_in_one_sentence_before_writing(tmp_path):
 
 def test_patches_are_named_or_given_by_centre_and_radius():
     from strandcap.cli import _parse_patch
-    from strandcap.synth.capture import BROW_PATCH, CHIN_PATCH, GLABELLA_PATCH
+    from strandcap.synth.capture import BROW_PATCH, CHIN_PATCH, GLABELLA_PATCH, LID_PATCH
 
     assert _parse_patch("brow") == BROW_PATCH and _parse_patch(" Chin ") == CHIN_PATCH
-    assert _parse_patch("glabella") == GLABELLA_PATCH
+    assert _parse_patch("glabella") == GLABELLA_PATCH and _parse_patch("lid") == LID_PATCH
     assert _parse_patch("none") is None
     assert _parse_patch("1, 2, 3 4") == (1.0, 2.0, 3.0, 4.0)
 

@@ -82,6 +82,15 @@ def test_lashes_grow_from_the_lid_front_and_stay_out_of_the_eyeballs(skin):
     assert np.mean(rise[upper] > 0) > 0.9 and np.mean(rise[~upper] < 0) > 0.9  # up and down
 
 
+def test_the_lid_patch_holds_the_left_upper_lids_lashes(skin):
+    from strandcap.synth.capture import LID_PATCH
+
+    s = make_groom("eyelash", skin, seed=0)
+    inside = np.linalg.norm(s.roots - np.asarray(LID_PATCH[:3]), axis=1) <= LID_PATCH[3]
+    lid = np.isin(s.root_face, area_faces(skin, ("upper_lid_l",)))
+    assert np.array_equal(inside, lid) and 120 <= inside.sum() <= 180
+
+
 def test_eyebrow_inner_strands_rise_and_tail_points_down(skin):
     s = make_groom("eyebrow", skin, seed=0, count=1500)
     d = s.tips - s.roots

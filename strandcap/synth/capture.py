@@ -46,8 +46,13 @@ BROW_PATCH = (31.0, 14.0, 12.0, 15.0)
 #: paper's projection grounding is for them (its section 3.3, Fig. ablation).
 GLABELLA_PATCH = (10.0, 12.0, 25.0, 10.0)
 
+#: The left upper lid: its ~150 lashes (the lashes rooted within 9 mm of that point; the lower
+#: lid's lie farther), for the eyelash demo. At 512 px a pixel covers 0.065 mm at the lashes,
+#: about the paper's pixel size; a lash is 0.1 mm wide at its root and 0.03 mm at its tip.
+LID_PATCH = (31.0, 5.0, 14.0, 9.0)
+
 #: Patches by name, for ``--patch`` on the command line.
-NAMED_PATCHES = {"brow": BROW_PATCH, "glabella": GLABELLA_PATCH, "chin": CHIN_PATCH}
+NAMED_PATCHES = {"brow": BROW_PATCH, "glabella": GLABELLA_PATCH, "chin": CHIN_PATCH, "lid": LID_PATCH}
 
 
 @dataclass
