@@ -119,6 +119,25 @@ def test_subsurface_start_reaches_subsurface_mm_under_the_skin(tiny):
     assert lowest[8.0] < -cfg.max_distance_mm - 1.0  # the plain-3DGS start reaches past it
 
 
+def test_the_start_draws_batches_until_it_holds_count_gaussians(tiny):
+    from strandcap.stages.gaussians.init import init_gaussians
+
+    cap, views, depth = tiny
+    mattes = [v.mattes["eyebrow"] for v in cap.views]
+    cfg = preset("eyebrow").init
+    cfg.count, cfg.candidates_factor = 3000, 1  # one batch keeps only part of the count
+    one = init_gaussians(cap, mattes, depth, cfg, np.random.default_rng(0))["means"]
+    assert 100 <= len(one) < cfg.count
+    cfg.max_candidates_factor = 200
+    more = init_gaussians(cap, mattes, depth, cfg, np.random.default_rng(0))["means"]
+    assert len(more) == cfg.count
+    # the same hull: every Gaussian of the larger start lies as near the hair as the first's
+    q = MeshQuery(cap.mesh)
+    d_one = q.closest(one.astype(np.float64)).signed_distance
+    d_more = q.closest(more.astype(np.float64)).signed_distance
+    assert d_more.min() >= cfg.min_distance_mm - 1e-4 and d_more.max() <= d_one.max() + 0.5
+
+
 @pytest.mark.parametrize("box", [(10, 30, 5, 40), (0, 48, 0, 64), (0, 3, 60, 64)])
 def test_cropped_separable_d_ssim_matches_the_full_reference(box):
     """Content in a sub-box (interior, everywhere, at a corner): value and gradient agree."""

@@ -38,7 +38,15 @@ class InitConfig:
         max_distance_mm: sampled between the skin and this far out along the normal
             (region-dependent: brows lie on the skin, beards stand off it).
         min_distance_mm: and at least this far out (outside the mesh).
-        candidates_factor: candidates drawn per kept Gaussian (most fall outside the hull).
+        candidates_factor: candidates drawn per kept Gaussian (most fall outside the hull), in
+            each batch.
+        max_candidates_factor: batches are drawn until ``count`` Gaussians are kept or this
+            many candidates per Gaussian have been drawn (at most ``candidates_factor``: one
+            batch). Lashes stand off the lid in a shell ten times as deep as a brow's, and fill
+            a tiny share of it: on the eyelash demo's capture one batch of 8x kept 108
+            Gaussians and left 67 of its 150 lashes without one within 0.3 mm; stage I's
+            densification then grew from those, and 9 lashes stayed without any Gaussian.
+            300x kept 4,180 and left none (thirty-sixth session).
         matte_threshold: a candidate must project inside the matte (above this) in every view
             that sees it unoccluded.
         scale_mm: initial standard deviation along the needle axis; the others are 1/4 of it.
@@ -56,6 +64,7 @@ class InitConfig:
     max_distance_mm: float = 2.0
     min_distance_mm: float = 0.05
     candidates_factor: int = 8
+    max_candidates_factor: int = 0
     matte_threshold: float = 0.3
     scale_mm: float = 0.25
     subsurface: bool = False
@@ -182,7 +191,9 @@ def preset(region: str, **changes) -> GaussianStageConfig:
     """Region presets: how far from the skin hair may be, and how many Gaussians to start with."""
     init = {
         "eyebrow": InitConfig(count=20000, max_distance_mm=2.0),
-        "eyelash": InitConfig(count=8000, max_distance_mm=10.0, min_distance_mm=0.2),
+        "eyelash": InitConfig(
+            count=8000, max_distance_mm=10.0, min_distance_mm=0.2, max_candidates_factor=400
+        ),
         "mustache": InitConfig(count=30000, max_distance_mm=8.0),
         "stubble": InitConfig(count=30000, max_distance_mm=2.0),
         "beard": InitConfig(count=40000, max_distance_mm=20.0),

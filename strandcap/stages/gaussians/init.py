@@ -64,20 +64,29 @@ def init_gaussians(
         )
     area = mesh.face_areas()[faces]
     n_cand = cfg.count * cfg.candidates_factor
-    f = faces[rng.choice(faces.size, n_cand, p=area / area.sum())]
-    r1, r2 = rng.random(n_cand), rng.random(n_cand)
-    s = np.sqrt(r1)
-    bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
-    pts = mesh.point_at(f, bary)
-    nrm = mesh.normal_at(f, bary)
-    depth = cfg.max_distance_mm if cfg.subsurface_mm is None else cfg.subsurface_mm
-    low = -depth if cfg.subsurface else cfg.min_distance_mm
-    lift = rng.uniform(low, cfg.max_distance_mm, n_cand)
-    pts = pts + lift[:, None] * nrm
+    budget = cfg.count * max(cfg.max_candidates_factor, cfg.candidates_factor)
     # a mesh-agnostic hull (no occlusion by the head) for the plain-3DGS initialisation
     hull_depth = [np.full_like(d, np.inf) for d in ds] if cfg.subsurface else ds
-    seen, outside = visible_in_matte(pts, sub, ms, hull_depth, cfg.matte_threshold)
-    keep = np.flatnonzero((seen >= 2) & (outside == 0))
+    depth = cfg.max_distance_mm if cfg.subsurface_mm is None else cfg.subsurface_mm
+    low = -depth if cfg.subsurface else cfg.min_distance_mm
+    kept, n_kept, drawn = [], 0, 0
+    # batch after batch until ``count`` are kept: thin hair standing off the skin (lashes)
+    # fills a far smaller share of the sampled shell than hair lying on it
+    while n_kept < cfg.count and drawn < budget:
+        f = faces[rng.choice(faces.size, n_cand, p=area / area.sum())]
+        r1, r2 = rng.random(n_cand), rng.random(n_cand)
+        s = np.sqrt(r1)
+        bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
+        pts = mesh.point_at(f, bary)
+        nrm = mesh.normal_at(f, bary)
+        lift = rng.uniform(low, cfg.max_distance_mm, n_cand)
+        pts = pts + lift[:, None] * nrm
+        seen, outside = visible_in_matte(pts, sub, ms, hull_depth, cfg.matte_threshold)
+        kept.append(pts[(seen >= 2) & (outside == 0)])
+        n_kept += len(kept[-1])
+        drawn += n_cand
+    pts = np.concatenate(kept)
+    keep = np.arange(len(pts))
     if keep.size > cfg.count:
         keep = rng.choice(keep, cfg.count, replace=False)
     if keep.size < 100:
