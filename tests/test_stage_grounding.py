@@ -233,6 +233,29 @@ def test_eyelash_roots_at_the_end_nearer_the_lid():
     assert np.linalg.norm(out.tips[0] - lash[-1]) < 1e-4
 
 
+def test_a_lash_whose_tip_lands_under_the_brow_keeps_its_root_on_the_lid():
+    sphere = uv_sphere(100.0, 96, 192)
+    above = sphere.triangles().mean(1)[:, 1] > 10.0
+    labelled = HeadMesh(
+        sphere.vertices,
+        sphere.faces,
+        face_regions=above.astype(np.int16),
+        region_names=("upper_lid_l", "eyebrow_l"),
+    )
+    # a trace that stops 0.5 mm off the lid at y = 5 and curls back onto the skin at y = 15,
+    # 0.1 mm over it: its tip end is the nearer to the mesh
+    y = np.linspace(5.0, 15.0, 41)
+    lift = 0.5 + 2.0 * np.sin(np.pi * (y - 5.0) / 10.0) - 0.4 * (y - 5.0) / 10.0
+    lash = _on_sphere(np.column_stack([np.full_like(y, 20.0), y]), lift=0.0)
+    lash += lift[:, None] * lash / 100.0
+    s = Strands.from_list([lash])
+    plain = ground_eyelash(s, HeadMesh(sphere.vertices, sphere.faces))
+    assert plain.roots[0, 1] > 14.0  # proximity alone roots it on the brow skin
+    out = ground_eyelash(s, labelled)
+    assert out.roots[0, 1] < 6.0 and np.linalg.norm(out.tips[0] - lash[-1]) < 1e-3
+    assert MeshQuery(labelled).closest(out.roots).distance[0] < 1e-3
+
+
 def test_ground_dispatches_by_region_and_labels():
     assert hair_region_of_label("eyebrow_l") == "eyebrow"
     assert hair_region_of_label("upper_lid_r") == "eyelash"

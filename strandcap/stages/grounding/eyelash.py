@@ -2,8 +2,9 @@
 
 Eyelashes leave the lid margin close to its normal and stay near it, so proximity decides: a
 strand whose nearer end lies within ``surface_mm`` of the mesh is rooted at that end and
-snapped. The rest (flying strands) are decided by the trusted neighbours' vote of step III.2
-(fallback: the nearer end) and completed by step III.3.
+snapped (on a mesh with region labels, the nearer of the ends on the lids' faces). The rest
+(flying strands) are decided by the trusted neighbours' vote of step III.2 (fallback: the
+nearer end) and completed by step III.3.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
+from strandcap.geometry.hair_regions import face_hair_codes, has_region_labels
 from strandcap.stages.grounding.common import CompletionConfig, complete_flying, snap_roots, vote_roots
 from strandcap.stages.grounding.tips import TipConfig, continue_tips
 
@@ -57,11 +59,25 @@ class EyelashGroundingConfig:
     tips: TipConfig = field(default_factory=lambda: TipConfig(reach_mm=0.2))
 
 
-def eyelash_root_ends(s: Strands, query: MeshQuery, cfg: EyelashGroundingConfig):
-    """``(tail_root (S,), trusted (S,))`` by proximity, then the vote for the flying strands."""
+def eyelash_root_ends(
+    s: Strands, query: MeshQuery, cfg: EyelashGroundingConfig, mesh: HeadMesh | None = None
+):
+    """``(tail_root (S,), trusted (S,))`` by proximity, then the vote for the flying strands.
+
+    Where ``mesh`` labels its faces by hair region and has lash faces (the lids), an end whose
+    nearest face is not a lash face is no root while the other end's is: a long upper lash
+    that curls back can land its tip on the skin under the brow, nearer the mesh than the
+    root end a trace stops short of (three of the 150 lashes of the eyelash demo, thirty-sixth
+    session)."""
     n = s.n_strands
     hit = query.closest(np.concatenate([s.roots, s.tips]))
     d_h, d_t = hit.distance[:n], hit.distance[n:]
+    if mesh is not None and has_region_labels(mesh):
+        lash = face_hair_codes(mesh) == region_code("eyelash")
+        if lash.any():
+            on_h, on_t = lash[hit.faces[:n]], lash[hit.faces[n:]]
+            d_h = np.where(on_t & ~on_h, np.inf, d_h)
+            d_t = np.where(on_h & ~on_t, np.inf, d_t)
     tail_root = d_t < d_h
     trusted = np.minimum(d_h, d_t) <= cfg.surface_mm
     undecided = np.flatnonzero(~trusted)
@@ -90,7 +106,7 @@ def ground_eyelash(
     if s.n_strands == 0:
         return s
     q = query or MeshQuery(mesh)
-    tail_root, _ = eyelash_root_ends(s, q, cfg)
+    tail_root, _ = eyelash_root_ends(s, q, cfg, mesh)
     s = s.reverse(tail_root).replace(region=np.full(s.n_strands, region_code("eyelash"), np.int8))
     s = snap_roots(s, mesh, q, cfg.surface_mm, cfg.direction_mm)
     out, dropped = complete_flying(s, mesh, q, cfg.completion, cfg.direction_mm)
