@@ -63,6 +63,20 @@ def test_strand_and_gaussian_regions_match_their_references():
     )
 
 
+def test_a_strand_with_an_end_on_the_lid_is_a_lash_whatever_its_tip_lies_over():
+    mesh = labelled_plane(("eyebrow_l", "upper_lid_l"))
+    q = MeshQuery(mesh)
+    # from 1 mm over the lid (x > 0) across to the brow's faces, where it runs on at 0.1 mm
+    x = np.linspace(1.0, -9.0, 51)
+    lash = np.stack([x, np.zeros_like(x), np.where(x > 0, 1.0, 0.1)], 1)
+    brow = np.stack([x - 1.0, np.full_like(x, 3.0), np.full_like(x, 0.1)], 1)[x - 1.0 < -2.0]
+    off = lash + [0.0, 6.0, 1.0]  # its end 2 mm over the lid: too far to say
+    s = Strands.from_list([lash, lash[::-1], brow, off])
+    codes = strand_region_codes(s, mesh, q)
+    assert codes.tolist() == [region_code("eyelash")] * 2 + [region_code("eyebrow")] * 2
+    assert np.array_equal(codes, strand_region_codes_reference(s, mesh, q))
+
+
 def test_auto_traces_each_region_with_its_preset():
     mesh = labelled_plane()
     q = MeshQuery(mesh)

@@ -7,7 +7,8 @@ region it stands for (eyelash, eyebrow, mustache, stubble, beard) comes from
 (``TracingConfig(region="auto")``) and stage III grounds each with its rule
 (``GroundingConfig(region="auto")``); both take a strand's region from
 :func:`strand_region_codes`: the region its points lie nearest to, weighted toward the points on
-the skin (a lash's tip curls up toward the brow's faces while its root sits on the lid), and for
+the skin (a lash's tip curls up toward the brow's faces while its root sits on the lid; a
+strand with an end on the lids is a lash, ``LID_END_MM``), and for
 a strand over unlabelled skin the nearest labelled region within ``LABEL_REACH_MM`` (hair grows
 past its label). :func:`strand_region_codes_reference` is the plain version the tests compare
 with.
@@ -55,6 +56,13 @@ VOTE_MM = 1.0
 #: faces whose label names a region, up to this far, mm: brows and beards reach past their
 #: labels, a lash tip stands over the eye. Farther, it takes the fallback region.
 LABEL_REACH_MM = 5.0
+
+#: a strand with an end this near a face of the lids (mm) is a lash, whatever its other points
+#: vote: lashes alone grow from the lid margin, while a long upper lash can curl back until its
+#: tip lies on the skin under the brow, where the brow's faces outvote the lid's (seven of the
+#: 450 synthetic lashes, thirty-sixth session). 1.5 mm: a trace may stop a few steps short of
+#: the root; on the synthetic head no brow hair ends within 2 mm of a lid face.
+LID_END_MM = 1.5
 
 _SIDE_SUFFIXES = ("_l", "_r", ".l", ".r", "_left", "_right", "-l", "-r")
 
@@ -126,7 +134,18 @@ def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
         votes[unlabelled] = _votes(codes, dist, sid, s.n_strands, dist <= LABEL_REACH_MM)[unlabelled]
     won = np.argmax(votes, 1).astype(np.int8)
     won[votes.max(1) == 0] = region_code(FALLBACK_REGION)
+    won[_ends_on_the_lids(s.roots, s.tips, mesh, face_codes)] = region_code("eyelash")
     return won
+
+
+def _ends_on_the_lids(first, last, mesh: HeadMesh, face_codes) -> np.ndarray:
+    """``(S,)`` whether a strand's ``first`` or ``last`` point (``(S, 3)``) lies within
+    ``LID_END_MM`` of a face labelled with the eyelash region."""
+    lid = np.flatnonzero(face_codes == region_code("eyelash"))
+    if not len(lid) or not len(first):
+        return np.zeros(len(first), bool)
+    d = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[lid])).closest(np.concatenate([first, last])).distance
+    return np.minimum(d[: len(first)], d[len(first) :]) <= LID_END_MM
 
 
 def _votes(codes, distance, sid, n_strands: int, counted) -> np.ndarray:
@@ -158,4 +177,7 @@ def strand_region_codes_reference(s: Strands, mesh: HeadMesh, query) -> np.ndarr
         count = [float(weight[codes == c].sum()) for c in range(len(HAIR_REGIONS))]
         best = max(range(1, len(count)), key=lambda c: (count[c], -c))
         out[i] = best if count[best] > 0 else region_code(FALLBACK_REGION)
+        p = s.strand(i)
+        if _ends_on_the_lids(p[:1], p[-1:], mesh, face_codes)[0]:
+            out[i] = region_code("eyelash")
     return out
