@@ -134,17 +134,22 @@ def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
         votes[unlabelled] = _votes(codes, dist, sid, s.n_strands, dist <= LABEL_REACH_MM)[unlabelled]
     won = np.argmax(votes, 1).astype(np.int8)
     won[votes.max(1) == 0] = region_code(FALLBACK_REGION)
-    won[_ends_on_the_lids(s.roots, s.tips, mesh, face_codes)] = region_code("eyelash")
+    won[_ends_on_the_lids(s.roots, s.tips, _lid_query(mesh, face_codes))] = region_code("eyelash")
     return won
 
 
-def _ends_on_the_lids(first, last, mesh: HeadMesh, face_codes) -> np.ndarray:
-    """``(S,)`` whether a strand's ``first`` or ``last`` point (``(S, 3)``) lies within
-    ``LID_END_MM`` of a face labelled with the eyelash region."""
+def _lid_query(mesh: HeadMesh, face_codes: np.ndarray) -> MeshQuery | None:
+    """A ``MeshQuery`` of the faces labelled with the eyelash region (None without any)."""
     lid = np.flatnonzero(face_codes == region_code("eyelash"))
-    if not len(lid) or not len(first):
+    return MeshQuery(HeadMesh(mesh.vertices, mesh.faces[lid])) if len(lid) else None
+
+
+def _ends_on_the_lids(first, last, lids: MeshQuery | None) -> np.ndarray:
+    """``(S,)`` whether a strand's ``first`` or ``last`` point (``(S, 3)``) lies within
+    ``LID_END_MM`` of the lids' faces (``lids``: :func:`_lid_query`)."""
+    if lids is None or not len(first):
         return np.zeros(len(first), bool)
-    d = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[lid])).closest(np.concatenate([first, last])).distance
+    d = lids.closest(np.concatenate([first, last])).distance
     return np.minimum(d[: len(first)], d[len(first) :]) <= LID_END_MM
 
 
@@ -165,6 +170,7 @@ def strand_region_codes_reference(s: Strands, mesh: HeadMesh, query) -> np.ndarr
     face_codes = face_hair_codes(mesh)
     hair = np.flatnonzero(face_codes > 0)
     sub = MeshQuery(HeadMesh(mesh.vertices, mesh.faces[hair])) if len(hair) else None
+    lids = _lid_query(mesh, face_codes)
     out = np.zeros(s.n_strands, np.int8)
     for i in range(s.n_strands):
         hit = query.closest(s.strand(i))
@@ -178,6 +184,6 @@ def strand_region_codes_reference(s: Strands, mesh: HeadMesh, query) -> np.ndarr
         best = max(range(1, len(count)), key=lambda c: (count[c], -c))
         out[i] = best if count[best] > 0 else region_code(FALLBACK_REGION)
         p = s.strand(i)
-        if _ends_on_the_lids(p[:1], p[-1:], mesh, face_codes)[0]:
+        if _ends_on_the_lids(p[:1], p[-1:], lids)[0]:
             out[i] = region_code("eyelash")
     return out

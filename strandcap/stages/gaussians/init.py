@@ -85,15 +85,13 @@ def init_gaussians(
         kept.append(pts[(seen >= 2) & (outside == 0)])
         n_kept += len(kept[-1])
         drawn += n_cand
-    pts = np.concatenate(kept)
-    keep = np.arange(len(pts))
-    if keep.size > cfg.count:
-        keep = rng.choice(keep, cfg.count, replace=False)
-    if keep.size < 100:
+    means = np.concatenate(kept)
+    if len(means) > cfg.count:
+        means = means[rng.choice(len(means), cfg.count, replace=False)]
+    if len(means) < 100:
         raise ValueError(
-            f"only {keep.size} initial Gaussians fit inside the mattes' visual hull; check the mattes"
+            f"only {len(means)} initial Gaussians fit inside the mattes' visual hull; check the mattes"
         )
-    means = pts[keep]
     n = len(means)
     quats = rng.normal(size=(n, 4))
     quats /= np.linalg.norm(quats, axis=1, keepdims=True)

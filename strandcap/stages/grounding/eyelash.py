@@ -17,7 +17,7 @@ import numpy as np
 from strandcap.core import HeadMesh, Strands
 from strandcap.core.conventions import region_code
 from strandcap.geometry import MeshQuery
-from strandcap.geometry.hair_regions import face_hair_codes, has_region_labels
+from strandcap.geometry.hair_regions import face_hair_codes
 from strandcap.stages.grounding.common import CompletionConfig, complete_flying, snap_roots, vote_roots
 from strandcap.stages.grounding.tips import TipConfig, continue_tips
 
@@ -72,12 +72,11 @@ def eyelash_root_ends(
     n = s.n_strands
     hit = query.closest(np.concatenate([s.roots, s.tips]))
     d_h, d_t = hit.distance[:n], hit.distance[n:]
-    if mesh is not None and has_region_labels(mesh):
-        lash = face_hair_codes(mesh) == region_code("eyelash")
-        if lash.any():
-            on_h, on_t = lash[hit.faces[:n]], lash[hit.faces[n:]]
-            d_h = np.where(on_t & ~on_h, np.inf, d_h)
-            d_t = np.where(on_h & ~on_t, np.inf, d_t)
+    lash = face_hair_codes(mesh) == region_code("eyelash") if mesh is not None else None
+    if lash is not None and lash.any():  # unlabelled meshes have no lash faces
+        on_h, on_t = lash[hit.faces[:n]], lash[hit.faces[n:]]
+        d_h = np.where(on_t & ~on_h, np.inf, d_h)
+        d_t = np.where(on_h & ~on_t, np.inf, d_t)
     tail_root = d_t < d_h
     trusted = np.minimum(d_h, d_t) <= cfg.surface_mm
     undecided = np.flatnonzero(~trusted)
