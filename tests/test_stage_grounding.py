@@ -66,6 +66,34 @@ def test_voting_decides_a_strand_with_no_consistent_end():
     assert 2.5 < np.linalg.norm(grown[0] - floating[-1]) < 5.0
 
 
+def two_strips_over_a_floor() -> HeadMesh:
+    """Skin strips z = 0 at y in [5, 25] and y in [-25, -5] (x in [-5, 5]), and between them,
+    5 mm down, a floor z = -5 (an open eye: the lids and the eyeball behind the gap)."""
+    quads = [((-5, 5, 0), (5, 25, 0)), ((-5, -25, 0), (5, -5, 0)), ((-5, -5, -5), (5, 5, -5))]
+    verts, faces = [], []
+    for (x0, y0, z), (x1, y1, _) in quads:
+        k = len(verts)
+        verts += [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]
+        faces += [(k, k + 1, k + 2), (k, k + 2, k + 3)]
+    return HeadMesh(np.array(verts, np.float64), np.array(faces))
+
+
+def test_a_root_is_not_continued_across_a_gap_in_the_skin():
+    mesh = two_strips_over_a_floor()
+    q = MeshQuery(mesh)
+    # leaves the strips' gap edge 1.4 mm away at a shallow angle: continued backwards, it would
+    # meet the far strip 10 mm on, passing up to 5 mm over the floor on the way
+    d = np.array([0.0, 1.0, 0.1]) / np.linalg.norm([0.0, 1.0, 0.1])
+    across = np.array([0.0, 4.0, 1.0]) + np.linspace(0, 4, 9)[:, None] * d
+    # over flat skin, 1 mm up at a shallow angle: continued to where it meets the strip
+    d_flat = np.array([0.0, 1.0, 0.15]) / np.linalg.norm([0.0, 1.0, 0.15])
+    flat = np.array([0.0, 18.0, 1.0]) + np.linspace(0, 4, 9)[:, None] * d_flat
+    out = snap_roots(Strands.from_list([across, flat]), mesh, q, 2.0)
+    assert out.grounded.all()
+    np.testing.assert_allclose(out.roots[0], [0.0, 5.0, 0.0], atol=1e-5)  # the closest skin
+    np.testing.assert_allclose(out.roots[1], [0.0, 18.0 - 1.0 / 0.15, 0.0], atol=1e-4)  # on its way
+
+
 def test_a_flying_strand_with_no_trusted_neighbour_is_dropped():
     mesh = uv_sphere(100.0, 48, 96)
     polys = [chin_strand(a)[0] for a in (30, 32)]

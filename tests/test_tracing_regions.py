@@ -77,6 +77,26 @@ def test_a_strand_with_an_end_on_the_lid_is_a_lash_whatever_its_tip_lies_over():
     assert np.array_equal(codes, strand_region_codes_reference(s, mesh, q))
 
 
+def test_a_floating_piece_takes_the_region_of_the_hair_around_it():
+    mesh = labelled_plane(("eyebrow_l", "upper_lid_l"))
+    q = MeshQuery(mesh)
+    t = np.linspace(0.0, 5.0, 26)[:, None]
+    # lashes from the lid (x > 0) rising back over the brow's faces, 0.3 mm apart
+    lashes = [np.array([1.0, 0.3 * k, 0.1]) + t * [-0.6, 0.0, 0.8] for k in range(8)]
+    # a lash's upper half traced apart from its root: 2.5-4 mm over the brow's faces
+    piece = lashes[3][t[:, 0] >= 3.0] + [0.0, 0.15, 0.0]
+    # brow hairs on the skin, and a piece 1.5 mm over them, far from any lash
+    brows = [np.stack([np.linspace(-9, -5, 21), np.full(21, y), np.full(21, 0.2)], 1) for y in (2.0, 2.4)]
+    over = brows[0][5:15] + [0.0, 0.2, 1.3]
+    s = Strands.from_list([*lashes, piece, *brows, over])
+    codes = strand_region_codes(s, mesh, q)
+    lash, brow = region_code("eyelash"), region_code("eyebrow")
+    assert codes.tolist() == [lash] * 8 + [lash] + [brow] * 3
+    assert np.array_equal(codes, strand_region_codes_reference(s, mesh, q))
+    # the faces under it alone would have made the piece a brow hair
+    assert strand_region_codes(Strands.from_list([piece]), mesh, q).tolist() == [brow]
+
+
 def test_auto_traces_each_region_with_its_preset():
     mesh = labelled_plane()
     q = MeshQuery(mesh)

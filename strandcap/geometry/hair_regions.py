@@ -8,15 +8,17 @@ region it stands for (eyelash, eyebrow, mustache, stubble, beard) comes from
 (``GroundingConfig(region="auto")``); both take a strand's region from
 :func:`strand_region_codes`: the region its points lie nearest to, weighted toward the points on
 the skin (a lash's tip curls up toward the brow's faces while its root sits on the lid; a
-strand with an end on the lids is a lash, ``LID_END_MM``), and for
+strand with an end on the lids is a lash, ``LID_END_MM``), for
 a strand over unlabelled skin the nearest labelled region within ``LABEL_REACH_MM`` (hair grows
-past its label). :func:`strand_region_codes_reference` is the plain version the tests compare
+past its label), and for a strand that floats off the skin the region of the strands around it
+(``FLOAT_MM``). :func:`strand_region_codes_reference` is the plain version the tests compare
 with.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from strandcap.core import HAIR_REGIONS, HeadMesh, Strands, polyline, region_code
 from strandcap.geometry.mesh_query import MeshQuery
@@ -64,6 +66,16 @@ LABEL_REACH_MM = 5.0
 #: the root; on the synthetic head no brow hair ends within 2 mm of a lid face.
 LID_END_MM = 1.5
 
+#: a strand whose every point lies farther than this from the mesh (mm) floats: the faces
+#: under it say little, and it takes the region of the strands around it instead (each of its
+#: points votes for the region of the nearest point of a strand that does not float, within
+#: ``LABEL_REACH_MM``, weighted by exp(-d / ``VOTE_MM``)). A lash's upper half, traced apart
+#: from its root, floats 2-4 mm over the skin under the brow, where the brow's faces lie
+#: nearest (on the synthetic full face 191 of 9,900 lash Gaussians went to the brow so,
+#: thirty-seventh session); brow hair lies on the skin (99% of its points within 1.9 mm, 90%
+#: within 1 mm), so a floating brow piece is rare and has brow hair around it.
+FLOAT_MM = 1.0
+
 _SIDE_SUFFIXES = ("_l", "_r", ".l", ".r", "_left", "_right", "-l", "-r")
 
 
@@ -106,7 +118,9 @@ def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
     with d its distance from the mesh, counting points nearest a face whose label names a
     region (ties: the earlier region in ``HAIR_REGIONS``). A strand with no such point votes
     with the faces whose label names a region nearest its points, within ``LABEL_REACH_MM``;
-    the fallback region where none is.
+    the fallback region where none is. A strand with an end within ``LID_END_MM`` of the lids
+    is a lash; one whose every point lies farther than ``FLOAT_MM`` from the mesh takes the
+    vote of the nearest points of the strands that do not.
 
     Args:
         s: traced strands, mm.
@@ -135,7 +149,27 @@ def strand_region_codes(s: Strands, mesh: HeadMesh, query) -> np.ndarray:
     won = np.argmax(votes, 1).astype(np.int8)
     won[votes.max(1) == 0] = region_code(FALLBACK_REGION)
     won[_ends_on_the_lids(s.roots, s.tips, _lid_query(mesh, face_codes))] = region_code("eyelash")
-    return won
+    floating = np.minimum.reduceat(np.asarray(hit.distance, np.float64), s.offsets[:-1]) > FLOAT_MM
+    return _floating_take_neighbours(s, sid, won, floating)
+
+
+def _floating_take_neighbours(s: Strands, sid: np.ndarray, won: np.ndarray, floating: np.ndarray):
+    """``won`` with each ``floating`` strand's code replaced by the vote of the nearest points of
+    the strands that do not float (:data:`FLOAT_MM`), where any lies within ``LABEL_REACH_MM``."""
+    if not floating.any() or floating.all():
+        return won
+    on_skin = ~floating[sid]
+    dist, idx = cKDTree(s.points[on_skin]).query(
+        s.points[~on_skin], distance_upper_bound=LABEL_REACH_MM, workers=-1
+    )
+    near = np.isfinite(dist)
+    codes = np.zeros(len(dist), np.int64)
+    codes[near] = won[sid[on_skin][idx[near]]]
+    votes = _votes(codes, np.where(near, dist, 0.0), sid[~on_skin], s.n_strands, near)
+    heard = votes.max(1) > 0
+    out = won.copy()
+    out[heard] = np.argmax(votes[heard], 1)
+    return out
 
 
 def _lid_query(mesh: HeadMesh, face_codes: np.ndarray) -> MeshQuery | None:
@@ -186,4 +220,18 @@ def strand_region_codes_reference(s: Strands, mesh: HeadMesh, query) -> np.ndarr
         p = s.strand(i)
         if _ends_on_the_lids(p[:1], p[-1:], lids)[0]:
             out[i] = region_code("eyelash")
+    floating = np.array([query.closest(s.strand(i)).distance.min() > FLOAT_MM for i in range(s.n_strands)])
+    if floating.any() and not floating.all():
+        anchored = [(s.strand(j).astype(np.float64), out[j]) for j in np.flatnonzero(~floating)]
+        final = out.copy()
+        for i in np.flatnonzero(floating):
+            count = np.zeros(len(HAIR_REGIONS))
+            for p in s.strand(i).astype(np.float64):
+                d = [(float(np.linalg.norm(a - p, axis=1).min()), c) for a, c in anchored]
+                dist, code = min(d, key=lambda x: x[0])
+                if dist <= LABEL_REACH_MM and code > 0:
+                    count[code] += np.exp(-dist / VOTE_MM)
+            if count.max() > 0:
+                final[i] = int(np.argmax(count))
+        out = final
     return out

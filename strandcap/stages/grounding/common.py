@@ -168,8 +168,9 @@ def snap_roots(
 
     The skin point is where the strand, continued backwards from its root along its leaving
     direction, meets the mesh (if that is at most ``along_factor`` times the distance to the
-    closest mesh point), else the closest mesh point: a strand then meets the skin at its own
-    angle instead of dropping along the normal. The skin point becomes the new first vertex
+    closest mesh point and the way there never rises from the skin, ``CONTINUATION_SLACK_MM``),
+    else the closest mesh point: a strand then meets the skin at its own angle instead of
+    dropping along the normal. The skin point becomes the new first vertex
     (the old root stays, unless it is within 0.05 mm of the skin, where it is replaced).
     Snapped strands get root_face, root_bary, root_uv and ``grounded``; the others keep what
     they had.
@@ -190,6 +191,7 @@ def snap_roots(
     # with 2, 0.974 with 8, where a flat drop adds a segment across the hair)
     reach = along_factor * np.maximum(hit.distance, 0.05)
     along = snapped & np.isfinite(t_hit) & (t_hit <= reach)
+    along[along] = _stays_by_the_skin(roots[along], back[along], t_hit[along], hit.distance[along], query)
     skin[along] = roots[along] + t_hit[along, None] * back[along]
     face[along] = f_hit[along]
     bary[along] = b_hit[along]
@@ -200,6 +202,28 @@ def snap_roots(
     pts[s.offsets[:-1][on_skin]] = skin[on_skin]
     out = prepend_points(s.replace(points=pts), skin[prepend], prepend.astype(np.int64))
     return _set_roots(out, snapped, face, bary, mesh)
+
+
+#: a root's continuation to the skin (``snap_roots``) is taken only while it stays within the
+#: root's distance of the mesh plus this (mm), checked at ``CONTINUATION_SAMPLES`` points along it
+CONTINUATION_SLACK_MM = 0.25
+CONTINUATION_SAMPLES = 16
+
+
+def _stays_by_the_skin(start, direction, length, start_distance, query: MeshQuery) -> np.ndarray:
+    """``(K,)`` whether each straight continuation (``start (K, 3)`` + t ``direction (K, 3)``,
+    t in [0, ``length (K,)``] mm) stays within its start's distance of the mesh
+    (``start_distance (K,)``) plus ``CONTINUATION_SLACK_MM``. Toward flat or convex skin the
+    distance only falls; a continuation that rises from it crosses a hollow or a gap. On the
+    synthetic full face a lash piece 1.7 mm under the brow, continued backwards, met the lower
+    lid 13 mm away, across the open eye, 4.1 mm over the eyeball at its middle (thirty-seventh
+    session); the closest skin point is the root there."""
+    if not len(start):
+        return np.zeros(0, bool)
+    t = np.linspace(0.0, 1.0, CONTINUATION_SAMPLES + 2)[1:-1]
+    pts = start[:, None, :] + (t[None, :, None] * length[:, None, None]) * direction[:, None, :]
+    d = query.closest(pts.reshape(-1, 3)).distance.reshape(len(start), -1)
+    return np.all(d <= start_distance[:, None] + CONTINUATION_SLACK_MM, axis=1)
 
 
 def _set_roots(s: Strands, mask: np.ndarray, face: np.ndarray, bary: np.ndarray, mesh: HeadMesh) -> Strands:
