@@ -12,7 +12,7 @@ from strandcap.geometry.hair_regions import (
     strand_region_codes_reference,
 )
 from strandcap.stages.grounding import GroundingConfig, ground
-from strandcap.stages.tracing import TracingConfig, smooth_after_grounding, trace_gaussians
+from strandcap.stages.tracing import TracingConfig, regions, smooth_after_grounding, trace_gaussians
 from strandcap.stages.tracing.regions import gaussian_region_codes, gaussian_region_codes_reference
 from strandcap.synth.gaussians import NOISE_FREE, gaussians_from_strands
 
@@ -48,7 +48,7 @@ def test_labels_name_hair_regions_after_their_side():
     assert set(codes[:20].tolist()) == {0} and set(codes[-2:].tolist()) == {region_code("mustache")}
 
 
-def test_strand_and_gaussian_regions_match_their_references():
+def test_strand_and_gaussian_regions_match_their_references(monkeypatch):
     mesh = labelled_plane()
     q = MeshQuery(mesh)
     rng = np.random.default_rng(3)
@@ -61,6 +61,30 @@ def test_strand_and_gaussian_regions_match_their_references():
     assert np.array_equal(
         gaussian_region_codes(pts, s, codes, 0.8), gaussian_region_codes_reference(pts, s, codes, 0.8)
     )
+    axes = rng.normal(size=(400, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    fast = gaussian_region_codes(pts, s, codes, 0.8, axes)
+    assert np.array_equal(fast, gaussian_region_codes_reference(pts, s, codes, 0.8, axes))
+    monkeypatch.setattr(regions, "CHUNK", 64)  # batches of Gaussians give the same answer
+    assert np.array_equal(gaussian_region_codes(pts, s, codes, 0.8, axes), fast)
+
+
+def test_a_gaussian_takes_the_region_of_the_hair_running_its_way():
+    # a lash's tip (along y) ends beside a brow hair running across it (along x)
+    y = np.linspace(-3.0, 0.0, 31)
+    lash = np.stack([np.zeros_like(y), y, np.full_like(y, 0.5)], 1)
+    x = np.linspace(-3.0, 3.0, 61)
+    brow = np.stack([x, np.full_like(x, 0.25), np.full_like(x, 0.5)], 1)
+    s = Strands.from_list([lash, brow])
+    codes = np.array([region_code("eyelash"), region_code("eyebrow")], np.int8)
+    # a brow needle 0.1 mm from the lash's tip and 0.15 mm from the brow hair
+    point, axis = np.array([[0.0, 0.1, 0.5]]), np.array([[1.0, 0.0, 0.0]])
+    assert gaussian_region_codes(point, s, codes).tolist() == [region_code("eyelash")]  # nearest
+    assert gaussian_region_codes(point, s, codes, axes=axis).tolist() == [region_code("eyebrow")]
+    assert gaussian_region_codes_reference(point, s, codes, axes=axis).tolist() == [region_code("eyebrow")]
+    # a needle along the lash keeps it, and one aligned with neither takes the nearest
+    assert gaussian_region_codes(point, s, codes, axes=np.array([[0.0, 1.0, 0.0]])).tolist() == [codes[0]]
+    assert gaussian_region_codes(point, s, codes, axes=np.array([[0.0, 0.0, 1.0]])).tolist() == [codes[0]]
 
 
 def test_a_strand_with_an_end_on_the_lid_is_a_lash_whatever_its_tip_lies_over():

@@ -404,7 +404,8 @@ def _retrace_by_region(kept: GaussianSet, axes, s: Strands, cfg: TracingConfig, 
     parts = [s[keep].replace(region=codes[keep])]
     retraced = []
     if any(k != fallback for k in groups):
-        g_codes = gaussian_region_codes(kept.means, s, codes)
+        g_axes = kept.principal_axes() if axes is None else axes
+        g_codes = gaussian_region_codes(kept.means, s, codes, axes=g_axes)
         for steps, regions in groups.items():
             pick = np.isin(g_codes, [region_code(r) for r in regions])
             if steps == fallback or not pick.any():
