@@ -241,3 +241,10 @@ def test_full_disk_mid_run_fails_cleanly_without_partial_files(good, tmp_path):
     assert not list(out.rglob(".*.tmp*")), "a temp file was left behind"
     for p in out.rglob("*.npz"):
         np.load(p)  # whatever was written is whole
+
+
+def test_a_bad_unit_option_is_named_as_the_option_not_the_capture(good, tmp_path):
+    out = tmp_path / "run"
+    r = run_reconstruct(good, out, "--unit-mm", "furlong")
+    assert_clean_failure(r, "--unit-mm: unknown unit 'furlong'", out)
+    assert "capture.json" not in r.stderr, r.stderr

@@ -211,6 +211,8 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     for args, words in [
         (("--region", "scalp"), "unknown region"),
         (("--gravity", "0,0"), "--gravity"),
+        (("--unit", "furlong"), "unknown unit 'furlong'"),
+        (("--unit", "-3"), "positive number of millimetres"),
     ]:
         r = run("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--out", d / "x.usdc", *args)
         assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from strandcap.core.errors import StrandcapError
+
 #: Hair types a strand can belong to. A strand's ``region`` is an index into this tuple.
 HAIR_REGIONS: tuple[str, ...] = ("unknown", "eyelash", "eyebrow", "mustache", "stubble", "beard")
 
@@ -48,8 +50,13 @@ def region_code(name: str) -> int:
         raise ValueError(f"unknown hair region {name!r}; expected one of {', '.join(HAIR_REGIONS)}") from None
 
 
+class UnitError(StrandcapError, ValueError):
+    """A unit is neither a known name nor a positive number of millimetres."""
+
+
 def parse_unit_mm(value: float | str) -> float:
-    """Millimetres per unit from a number (``1000`` for metres) or a unit name (``"m"``)."""
+    """Millimetres per unit from a number (``1000`` for metres) or a unit name (``"m"``);
+    :class:`UnitError` (a ``ValueError``) otherwise."""
     if isinstance(value, str):
         key = value.strip().lower()
         if key in UNIT_NAMES:
@@ -57,13 +64,13 @@ def parse_unit_mm(value: float | str) -> float:
         try:
             value = float(key)
         except ValueError:
-            raise ValueError(
+            raise UnitError(
                 f"unknown unit {value!r}; give millimetres per unit or one of "
                 f"{', '.join(sorted(set(UNIT_NAMES)))}"
             ) from None
     value = float(value)
     if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"unit_mm must be a positive number of millimetres per unit, got {value}")
+        raise UnitError(f"unit_mm must be a positive number of millimetres per unit, got {value}")
     return value
 
 

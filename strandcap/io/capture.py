@@ -155,7 +155,10 @@ def _read(path: Path, opts: CaptureOptions, report: _Report) -> Capture | None:
         try:
             unit_mm = parse_unit_mm(unit_src)
         except ValueError as exc:
-            report.add(where, str(exc))
+            if opts.unit_mm is not None:  # the caller's unit (--unit-mm), not the capture's
+                report.add(None, f"--unit-mm: {exc}")
+            else:
+                report.add(where, str(exc))
             unit_mm = None
 
     # cameras
