@@ -69,6 +69,24 @@ def _kind_of(path: Path) -> str:
     return "strands"
 
 
+def _why_no_strands(path, g, head, query, unit_mm: float) -> str:
+    """One sentence on why ``trace`` found no strands, with the figures that point at the
+    usual causes: Gaussians in another unit (their extent against the mesh's) or another frame
+    (their distance from it)."""
+    import numpy as np
+
+    means = np.asarray(g.means, np.float64)
+    pick = np.random.default_rng(0).choice(len(means), size=min(len(means), 2000), replace=False)
+    dist = float(np.median(query.closest(means[pick]).distance))
+    span = float(np.linalg.norm(np.ptp(means, axis=0)))
+    size = float(np.linalg.norm(np.ptp(np.asarray(head.vertices, np.float64), axis=0)))
+    return (
+        f"{path}: no strands could be traced; its Gaussians span {span:.3g} mm and lie a median "
+        f"{dist:.3g} mm from the mesh, which spans {size:.3g} mm (read at --unit {unit_mm:g} mm per "
+        "unit): are they hair needles in the mesh's frame and unit?"
+    )
+
+
 def _with_unit(fn, unit):
     if unit is None:
         return {}
@@ -825,9 +843,7 @@ def trace_cmd(
                 on_step("ground", time.perf_counter() - t, f"{int(s.grounded.sum())} of {s.n_strands} rooted")
             s = smooth_after_grounding(s, tcfg, on_step)
         if s.n_strands == 0:
-            raise StrandcapError(
-                f"{gaussians}: no strands could be traced (are the Gaussians hair needles in mm?)"
-            )
+            raise StrandcapError(_why_no_strands(gaussians, g, head, query, unit_mm))
         opts = {"mesh": head} if "mesh" in inspect.signature(wfmt.writer).parameters else {}
         wfmt.writer(s, out, **opts)
         record = {

@@ -222,6 +222,25 @@ def test_trace_writes_grounded_strands_with_a_record_of_the_run(eyebrow_gaussian
     assert not (d / "x.usdc").exists() and not (d / "x.usdc.json").exists()
 
 
+def test_trace_that_finds_no_strands_says_where_the_gaussians_lie(eyebrow_gaussians):
+    from strandcap.core import GaussianSet
+    from strandcap.io import read_gaussians, write_gaussians
+
+    d = eyebrow_gaussians
+    g = read_gaussians(d / "gaussians.ply")
+    # the right needles in another frame: 500 mm beside the head, which the brow grounding drops
+    moved = GaussianSet(g.means + np.float32([500, 0, 0]), g.log_scales, g.quats, g.opacity_logits, g.sh)
+    write_gaussians(moved, d / "moved.ply")
+    out = d / "moved.usdc"
+    r = run("trace", d / "moved.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert "moved.ply: no strands could be traced" in line and "mm from the mesh" in line, line
+    dist = float(line.split("lie a median ")[1].split(" mm")[0])
+    assert 300 < dist < 600, line  # the head is ~160 mm wide
+    assert not out.exists() and not (d / "moved.usdc.json").exists()
+
+
 def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
     s, rec = traced(eyebrow_gaussians, "auto", "auto.npz")
     assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9
