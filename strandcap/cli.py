@@ -816,6 +816,12 @@ def trace_cmd(
         else:
             head = registry.read_mesh(mesh, unit_mm=unit_mm)
         g_vec = g_vec or (0.0, -1.0, 0.0)
+        if ground and not head.has_uvs:
+            log.warning(
+                "%s has no UV coordinates: the roots get their mesh face and barycentric "
+                "coordinates, but root_uv is NaN (give a mesh with UVs for UV-addressed roots)",
+                mesh,
+            )
         if region == "auto" and (head.face_regions is None or not head.region_names):
             raise StrandcapError(f"{mesh}: --region auto needs a head mesh with region labels")
         rfmt = registry.format_for(gaussians, "gaussians", "read")

@@ -241,6 +241,20 @@ def test_trace_that_finds_no_strands_says_where_the_gaussians_lie(eyebrow_gaussi
     assert not out.exists() and not (d / "moved.usdc.json").exists()
 
 
+def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):
+    from strandcap.core import HeadMesh
+    from strandcap.io import read_mesh
+
+    d = eyebrow_gaussians
+    head = read_mesh(d / "head.obj")
+    write_mesh(HeadMesh(head.vertices, head.faces), d / "bare.obj")
+    out = d / "bare.npz"
+    r = run("trace", d / "gaussians.ply", "--mesh", d / "bare.obj", "--region", "eyebrow", "--out", out)
+    assert r.returncode == 0 and "no UV coordinates" in " ".join(r.stderr.split()), r.stderr
+    s = read_strands(out)
+    assert s.grounded.all() and np.isnan(s.root_uv).all() and (s.root_face >= 0).all()
+
+
 def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
     s, rec = traced(eyebrow_gaussians, "auto", "auto.npz")
     assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9
