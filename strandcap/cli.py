@@ -773,6 +773,13 @@ def trace_cmd(
             "tracing.trace.cylinder_mm=0.2 --set grounding.beard.use_gravity=false (repeatable).",
         ),
     ] = None,
+    preview: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also write a picture of the strands over the mesh (.png or .jpg): three views "
+            "by direction and one by region or root status."
+        ),
+    ] = None,
 ):
     """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
     import dataclasses
@@ -803,6 +810,13 @@ def trace_cmd(
         wfmt = registry.format_for(out, "strands", "write")
         if not out.parent.is_dir():
             raise StrandcapError(f"{out.parent}: output folder does not exist")
+        if preview is not None:
+            if preview.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+                raise StrandcapError(f"{preview}: --preview must be a .png or .jpg picture")
+            if not preview.parent.is_dir():
+                raise StrandcapError(f"{preview.parent}: --preview folder does not exist")
+            if preview.exists() and not overwrite:
+                raise StrandcapError(f"{preview}: already exists (pass --overwrite to replace it)")
         unit_mm = parse_unit_mm(unit)
         g_vec = _parse_vector(gravity, "--gravity") if gravity else None
         evidence = None
@@ -850,6 +864,13 @@ def trace_cmd(
             s = smooth_after_grounding(s, tcfg, on_step)
         if s.n_strands == 0:
             raise StrandcapError(_why_no_strands(gaussians, g, head, query, unit_mm))
+        picture = None
+        if preview is not None:  # drawn before anything is written: no partial output
+            from strandcap.report import groom_preview
+
+            t = time.perf_counter()
+            picture = groom_preview(s, head, up=-np.asarray(g_vec, np.float64), query=query)
+            log.info("preview drawn in %.1f s", time.perf_counter() - t)
         opts = {"mesh": head} if "mesh" in inspect.signature(wfmt.writer).parameters else {}
         wfmt.writer(s, out, **opts)
         record = {
@@ -868,13 +889,19 @@ def trace_cmd(
             "timings_s": timings,
             "total_s": round(time.perf_counter() - t0, 3),
         }
+        if picture is not None:
+            from strandcap.io.images import write_image
+
+            write_image(preview, picture)
+            record["preview"] = str(preview)
         write_text_atomic(out.with_name(out.name + ".json"), json.dumps(record, indent=1))
         log.info(
-            "wrote %s: %s in %.1f s (%s)",
+            "wrote %s: %s in %.1f s (%s)%s",
             out,
             s,
             record["total_s"],
             ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()),
+            f"; picture {preview}" if picture is not None else "",
         )
 
     _guard(run)

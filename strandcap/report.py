@@ -115,6 +115,51 @@ def region_colors(strands: Strands) -> np.ndarray:
     return REGION_COLORS[code]
 
 
+def groom_preview(
+    strands: Strands,
+    mesh: HeadMesh,
+    up=(0.0, 1.0, 0.0),
+    query=None,
+    size: int = 640,
+) -> np.ndarray:
+    """A picture of a groom without cameras (``strandcap trace --preview``): ``(size, 4 size, 3)``
+    RGB in [0, 1]. Three views of the strands over the shaded mesh, coloured by direction
+    (:func:`direction_colors`), from the mean skin normal under the roots and 40 deg either side
+    about ``up``; a fourth from the front, coloured by region where the groom holds several
+    (:func:`region_colors`), else by root status (:func:`root_status_colors`). The cameras
+    frame the strands (:func:`strandcap.render.framing.framing_cameras`)."""
+    from strandcap.geometry import MeshQuery
+    from strandcap.render.framing import framing_cameras
+    from strandcap.render.preview import render_preview
+
+    if not strands.n_strands:
+        raise StrandcapError("groom_preview: no strands to draw")
+    q = query or MeshQuery(mesh)
+    roots = np.asarray(strands.roots, np.float64)
+    normal = q.closest(roots).normals.mean(axis=0)
+    if np.linalg.norm(normal) < 0.1:  # roots all round the head: look from the mesh's centre
+        normal = roots.mean(axis=0) - np.asarray(mesh.vertices, np.float64).mean(axis=0)
+    cams = framing_cameras(strands.points, normal, up, azimuths_deg=(0.0, -40.0, 40.0, 0.0), size=size)
+    by_direction = direction_colors(strands)
+    regions = np.unique(np.asarray(strands.region))
+    if len(regions) > 1:
+        last, caption = region_colors(strands), "by region"
+    else:
+        last, caption = root_status_colors(strands), "roots: on the skin green, flying red"
+    panels = []
+    for i, (colors, text) in enumerate(
+        [
+            (by_direction, "front, by direction"),
+            (by_direction, "40 deg one side"),
+            (by_direction, "40 deg the other side"),
+            (last, caption),
+        ]
+    ):
+        img = render_preview(cams, i, mesh, strands, strand_colors=colors, query=q)
+        panels.append(_label(img, text).astype(np.float32) / 255.0)
+    return np.concatenate(panels, axis=1)
+
+
 def render_gaussians(
     g: GaussianSet,
     cameras: Cameras,

@@ -255,6 +255,34 @@ def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussia
     assert s.grounded.all() and np.isnan(s.root_uv).all() and (s.root_face >= 0).all()
 
 
+def test_trace_draws_a_preview_of_the_groom_when_asked(eyebrow_gaussians):
+    import json
+
+    from strandcap.io import read_image
+
+    d = eyebrow_gaussians
+    out, pic = d / "pv.npz", d / "pv.png"
+    args = ("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    r = run(*args, "--preview", d / "pv.gif")
+    assert r.returncode == 1 and "--preview must be a .png or .jpg" in r.stderr and not out.exists()
+    r = run(*args, "--preview", pic)
+    assert r.returncode == 0, r.stderr
+    img = read_image(pic)
+    assert img.shape == (640, 4 * 640, 3)
+    assert json.loads((d / "pv.npz.json").read_text())["preview"] == str(pic)
+    # the strands are drawn: saturated direction colours in the three views, root-status
+    # green (every root is on the skin) in the fourth, over a grey mesh
+    colourful = np.ptp(img, axis=2) > 0.3
+    for panel in range(4):
+        assert colourful[:, panel * 640 : (panel + 1) * 640].mean() > 0.01, panel
+    last = img[:, 3 * 640 :][colourful[:, 3 * 640 :]]
+    assert (last[:, 1] > last[:, 0]).mean() > 0.9  # green, not the flying roots' red
+    r = run(*args, "--preview", pic, "--overwrite")
+    assert r.returncode == 0, r.stderr
+    r = run(*args[:-1], d / "pv2.npz", "--preview", pic)
+    assert r.returncode == 1 and "already exists" in r.stderr and not (d / "pv2.npz").exists()
+
+
 def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
     s, rec = traced(eyebrow_gaussians, "auto", "auto.npz")
     assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9
