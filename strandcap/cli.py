@@ -976,7 +976,19 @@ def eval_cmd(
     ] = None,
     mesh: Annotated[
         Path | None,
-        typer.Option(help="Head mesh for --gaussians: Gaussians inside it are left out, as stage II does."),
+        typer.Option(
+            help="Head mesh: for --gaussians, Gaussians inside it are left out, as stage II does; "
+            "--preview draws over it."
+        ),
+    ] = None,
+    preview: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also write a picture (.png or .jpg; needs --mesh) of where SC is lost at the "
+            "loosest threshold: the ground truth coloured point by point (covered; lost to "
+            "another strand, near only neighbours, or with nothing near) from three views, and "
+            "the predicted strands."
+        ),
     ] = None,
     support_mm: Annotated[
         float,
@@ -1002,10 +1014,17 @@ def eval_cmd(
             )
         if not support_mm > 0:
             raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
-        if region == "auto" and (explain or doubling_share or gaussians is not None):
+        if region == "auto" and (explain or doubling_share or gaussians is not None or preview is not None):
             raise StrandcapError(
-                "--explain, --doubling and --gaussians score one region: give it with --region"
+                "--explain, --doubling, --gaussians and --preview score one region: give it with --region"
             )
+        if preview is not None:
+            if mesh is None:
+                raise StrandcapError("--preview draws the strands over the head mesh: give it with --mesh")
+            if preview.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+                raise StrandcapError(f"{preview}: --preview must be a .png or .jpg picture")
+            if not preview.parent.is_dir():
+                raise StrandcapError(f"{preview.parent}: --preview folder does not exist")
         p, g = read_strands(pred), read_strands(gt)
         t = time.perf_counter()
         if region == "auto":
@@ -1050,6 +1069,15 @@ def eval_cmd(
             typer.echo(format_table(b.bound, f"support bound: {gt} cut to where {gaussians}'s Gaussians are"))
             typer.echo(b.summary())
             record["support"] = b.to_dict()
+        if preview is not None:
+            from strandcap.io import read_mesh
+            from strandcap.io.images import write_image
+            from strandcap.report import loss_preview
+
+            d, a = THRESHOLDS[region][-1]
+            write_image(preview, loss_preview(p, g, read_mesh(mesh), d, a))
+            typer.echo(f"where SC is lost at {d:g} mm / {a:g} deg: {preview}")
+            record["preview"] = str(preview)
         if json_out:
             write_text_atomic(json_out, json.dumps(record, indent=1))
 

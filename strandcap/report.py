@@ -115,6 +115,69 @@ def region_colors(strands: Strands) -> np.ndarray:
     return REGION_COLORS[code]
 
 
+def _framing(strands: Strands, mesh: HeadMesh, query, up, size: int) -> Cameras:
+    """The four preview cameras (front, 40 deg either side about ``up``, front again) framing
+    ``strands``, looking along the mean skin normal under their roots."""
+    from strandcap.render.framing import framing_cameras
+
+    roots = np.asarray(strands.roots, np.float64)
+    normal = query.closest(roots).normals.mean(axis=0)
+    if np.linalg.norm(normal) < 0.1:  # roots all round the head: look from the mesh's centre
+        normal = roots.mean(axis=0) - np.asarray(mesh.vertices, np.float64).mean(axis=0)
+    return framing_cameras(strands.points, normal, up, azimuths_deg=(0.0, -40.0, 40.0, 0.0), size=size)
+
+
+#: RGB per :data:`strandcap.eval.LOSS_STATES` in :func:`loss_preview`: covered teal, lost to
+#: another strand orange, near only neighbours magenta, with nothing near red
+LOSS_COLORS = np.array([[0.15, 0.5, 0.55], [1.0, 0.55, 0.0], [0.8, 0.1, 0.8], [0.9, 0.0, 0.0]])
+
+
+def loss_preview(
+    pred: Strands,
+    gt: Strands,
+    mesh: HeadMesh,
+    distance_mm: float,
+    angle_deg: float,
+    up=(0.0, 1.0, 0.0),
+    query=None,
+    size: int = 640,
+) -> np.ndarray:
+    """Where strand consistency is lost (``strandcap eval --preview``): ``(size, 4 size, 3)`` RGB
+    in [0, 1]. Three views of the ground truth over the shaded mesh, each point coloured by
+    :func:`strandcap.eval.sc_loss_points` at the threshold (:data:`LOSS_COLORS`: covered by
+    its hair's best strand teal; lost where another strand traces it orange, where only
+    neighbouring strands pass magenta, where nothing does red; lost points drawn on top), and
+    the predicted strands by direction from the front. Framed on the ground truth as
+    :func:`groom_preview` frames a groom."""
+    from strandcap.eval import sc_loss_points
+    from strandcap.geometry import MeshQuery
+    from strandcap.render.preview import render_preview
+
+    if not gt.n_strands:
+        raise StrandcapError("loss_preview: the ground truth holds no strands")
+    q = query or MeshQuery(mesh)
+    cams = _framing(gt, mesh, q, up, size)
+    points, state = sc_loss_points(pred, gt, distance_mm, angle_deg)
+    colors = LOSS_COLORS[state]
+    panels = []
+    for i, text in enumerate(
+        [
+            f"ground truth at {distance_mm:g} mm / {angle_deg:g} deg: teal covered, orange another "
+            "strand, magenta neighbours, red nothing",
+            "40 deg one side",
+            "40 deg the other side",
+        ]
+    ):
+        img = render_preview(cams, i, mesh, points, query=q, point_colors=colors, point_layers=state)
+        panels.append(_label(img, text).astype(np.float32) / 255.0)
+    if pred.n_strands:
+        img = render_preview(cams, 3, mesh, pred, strand_colors=direction_colors(pred), query=q)
+    else:
+        img = render_preview(cams, 3, mesh, None, query=q)
+    panels.append(_label(img, "predicted strands, by direction").astype(np.float32) / 255.0)
+    return np.concatenate(panels, axis=1)
+
+
 def groom_preview(
     strands: Strands,
     mesh: HeadMesh,
@@ -129,17 +192,12 @@ def groom_preview(
     (:func:`region_colors`), else by root status (:func:`root_status_colors`). The cameras
     frame the strands (:func:`strandcap.render.framing.framing_cameras`)."""
     from strandcap.geometry import MeshQuery
-    from strandcap.render.framing import framing_cameras
     from strandcap.render.preview import render_preview
 
     if not strands.n_strands:
         raise StrandcapError("groom_preview: no strands to draw")
     q = query or MeshQuery(mesh)
-    roots = np.asarray(strands.roots, np.float64)
-    normal = q.closest(roots).normals.mean(axis=0)
-    if np.linalg.norm(normal) < 0.1:  # roots all round the head: look from the mesh's centre
-        normal = roots.mean(axis=0) - np.asarray(mesh.vertices, np.float64).mean(axis=0)
-    cams = framing_cameras(strands.points, normal, up, azimuths_deg=(0.0, -40.0, 40.0, 0.0), size=size)
+    cams = _framing(strands, mesh, q, up, size)
     by_direction = direction_colors(strands)
     regions = np.unique(np.asarray(strands.region))
     if len(regions) > 1:

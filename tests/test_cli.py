@@ -283,6 +283,41 @@ def test_trace_draws_a_preview_of_the_groom_when_asked(eyebrow_gaussians):
     assert r.returncode == 1 and "already exists" in r.stderr and not (d / "pv2.npz").exists()
 
 
+def test_eval_draws_where_sc_is_lost(eyebrow_gaussians):
+    import json
+
+    from strandcap.io import read_image
+
+    d = eyebrow_gaussians
+    pred = d / "half.npz"
+    gt = read_strands(d / "gt.npz")
+    write_strands(gt[np.arange(gt.n_strands) % 2 == 0], pred)  # every other hair missing
+    pic = d / "loss.png"
+    r = run("eval", pred, d / "gt.npz", "--region", "eyebrow", "--preview", pic)
+    assert r.returncode == 1 and "--mesh" in r.stderr and not pic.exists()
+    r = run(
+        "eval",
+        pred,
+        d / "gt.npz",
+        "--region",
+        "eyebrow",
+        "--mesh",
+        d / "head.obj",
+        "--preview",
+        pic,
+        "--json",
+        d / "loss.json",
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads((d / "loss.json").read_text())["preview"] == str(pic)
+    img = read_image(pic)
+    assert img.shape == (640, 4 * 640, 3)
+    front = img[:, :640].reshape(-1, 3)
+    teal = (np.abs(front - [0.15, 0.5, 0.55]) < 0.08).all(1)
+    lost = (front[:, 0] > 0.75) & (front[:, 2] < 0.25)  # orange or red: the missing hairs
+    assert teal.mean() > 0.0005 and lost.mean() > 0.0005  # 150 thin hairs on both brows
+
+
 def test_trace_region_auto_traces_and_grounds_each_region_with_its_own_rules(eyebrow_gaussians):
     s, rec = traced(eyebrow_gaussians, "auto", "auto.npz")
     assert s.region_names.count("eyebrow") > 0.9 * s.n_strands and s.grounded.mean() > 0.9

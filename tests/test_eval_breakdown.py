@@ -124,3 +124,24 @@ def test_a_record_with_the_breakdown_reads_back_as_an_evaluation():
     record = evaluate(pred, GT, region="beard").to_dict()
     record["sc_breakdown"] = [r.to_dict() for r in sc_breakdown(pred, GT, region="beard")]
     assert Evaluation.from_dict(record).to_dict() == evaluate(pred, GT, region="beard").to_dict()
+
+
+def test_loss_points_colour_each_gt_point_as_sc_counts_it():
+    from strandcap.eval import LOSS_STATES, sc_loss_points
+
+    # the hair split at x = 6: covered to 6.5 by its best strand, the rest by the other piece;
+    # a second hair 3 mm away has a neighbour 0.3 mm off it for its first half and then none
+    gt = Strands.from_list([line(0, 10), line(0, 10, y=3.0)])
+    pred = Strands.from_list([line(0, 6), line(6.1, 10), line(0, 5, y=3.3)])
+    pts, state = sc_loss_points(pred, gt, 0.5, 20.0, close_mm=0.2)
+    assert len(LOSS_STATES) == 4 and pts.n_strands == 2 and len(state) == pts.n_points
+    x = pts.points[:, 0]
+    first = np.repeat([True, False], pts.counts)
+    assert (state[first & (x < 6.4)] == 0).all() and (state[first & (x > 6.6)] == 1).all()
+    # the second hair: its best strand (0.3 mm off) covers to x = 5.5 (it is within 0.5 mm);
+    # beyond, nothing is within d
+    assert (state[~first & (x < 5.4)] == 0).all() and (state[~first & (x > 5.6)] == 3).all()
+    # the lost share, each point weighted as SC weighs it, is 1 - SC
+    w = 1.0 / np.repeat(pts.counts, pts.counts)
+    sc = evaluate(pred, gt, thresholds=[(0.5, 20.0)]).scores[0].sc
+    assert 1.0 - (w * (state > 0)).sum() / gt.n_strands == pytest.approx(sc, abs=1e-9)

@@ -54,3 +54,32 @@ def test_a_steep_view_is_tilted_to_the_elevation_limit():
     straight = framing_cameras(pts, view_dir=(0, 1, 0), up=(0, 1, 0), azimuths_deg=(0,))
     uv, z = straight.project(pts, 0)  # along up itself: another axis across the view is taken
     assert (z > 0).all() and np.isfinite(uv).all()
+
+
+def test_point_colours_draw_higher_layers_on_top():
+    from strandcap.core import Cameras, Strands
+    from strandcap.core.cameras import look_at
+    from strandcap.render.preview import render_preview
+
+    # two segments crossing at the origin, seen from +z: red on layer 1 over blue on layer 0,
+    # whichever comes first in the groom
+    cams = Cameras(
+        look_at((0, 0, 100), (0, 0, 0))[None],
+        np.array([[[500.0, 0, 50], [0, 500.0, 50], [0, 0, 1]]]),
+        [100],
+        [100],
+    )
+    for first_red in (True, False):
+        a = np.array([[-5.0, 0, 0], [5.0, 0, 0]])
+        b = np.array([[0, -5.0, 0], [0, 5.0, 0]])
+        polys = [a, b] if first_red else [b, a]
+        colours = np.array([[1.0, 0, 0]] * 2 + [[0, 0, 1.0]] * 2)
+        layers = np.array([1, 1, 0, 0])
+        if not first_red:
+            colours, layers = colours[::-1].copy(), layers[::-1].copy()
+        img = render_preview(
+            cams, 0, None, Strands.from_list(polys), point_colors=colours, point_layers=layers, line_width=3
+        )
+        centre = img[50, 50]
+        assert centre[0] > 0.8 and centre[2] < 0.2, (first_red, centre)
+        assert img[50, 80][0] > 0.5 or img[80, 50][0] > 0.5  # red is drawn at all

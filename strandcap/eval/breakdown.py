@@ -181,6 +181,31 @@ def sc_breakdown(
     return out
 
 
+#: what each GT point's label from :func:`sc_loss_points` means
+LOSS_STATES = (
+    "covered by its hair's best strand",
+    "lost: another strand traces it",
+    "lost: only neighbouring strands within d",
+    "lost: nothing within d",
+)
+
+
+def sc_loss_points(
+    pred: Strands, gt: Strands, distance_mm: float, angle_deg: float, close_mm: float = 0.2
+) -> tuple[Strands, np.ndarray]:
+    """Where SC is lost, point by point, for pictures: ``(gt's points as the evaluator counts
+    them, state (P,) int8)`` with ``LOSS_STATES[state]`` per point. A point counts as covered, as
+    :func:`sc_breakdown` counts it, where its strand's best predicted strand passes within
+    ``distance_mm`` at most ``angle_deg`` off; a lost point is traced by another strand where
+    one runs within ``close_mm`` (point by point here, not by the majority of its stretch)."""
+    d, a = float(distance_mm), float(angle_deg)
+    gs, ps, matched, best = match_ground_truth(pred, gt, d, a)
+    covered = _covered(gs, ps, best[gs.strand], d, a) & matched
+    traced = _covered(gs, ps, None, min(close_mm, d), a) & matched
+    state = np.where(covered, 0, np.where(traced, 1, np.where(matched, 2, 3))).astype(np.int8)
+    return Strands(gs.points.astype(np.float32), gs.offsets), state
+
+
 def format_breakdown(rows: list[SCBreakdown]) -> str:
     """One table: loss per category (GT-strand equivalents and stretches) at each threshold."""
     head = f"{'SC lost, in GT strands (stretches)':>58}" + "".join(

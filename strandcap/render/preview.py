@@ -22,12 +22,18 @@ def render_preview(
     background=(1.0, 1.0, 1.0),
     line_width: int = 1,
     query=None,
+    point_colors: np.ndarray | None = None,
+    point_layers: np.ndarray | None = None,
 ) -> np.ndarray:
     """Render view ``cam`` to an ``(H, W, 3)`` float32 RGB image in [0, 1].
 
     Args:
         face_colors: ``(F, 3)`` RGB per mesh face (default light grey).
         strand_colors: ``(S, 3)`` RGB per strand (default dark brown).
+        point_colors: ``(P, 3)`` RGB per strand point instead: each segment takes its first
+            point's colour (a strand coloured along its length, e.g. where SC is lost).
+        point_layers: ``(P,)`` int per point with ``point_colors``: segments of higher layers
+            are drawn over lower ones (default: strand order).
         query: an existing :class:`~strandcap.geometry.MeshQuery` for ``mesh`` (reused if given).
     """
     from strandcap.geometry import MeshQuery
@@ -63,13 +69,20 @@ def render_preview(
         inside = ok & (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
         vis = np.zeros(len(a), bool)
         vis[inside] = zm[inside] <= depth[ij[inside, 1], ij[inside, 0]] + 0.3
-        sid = np.repeat(np.arange(strands.n_strands), strands.counts)[a]
-        if strand_colors is None:
-            cols = np.tile([0.25, 0.15, 0.08], (strands.n_strands, 1))
+        if point_colors is not None:
+            seg_cols = np.asarray(point_colors, np.float64)[a]
+            if point_layers is not None:  # lower layers first, higher ones drawn over them
+                up = np.argsort(np.asarray(point_layers)[a], kind="stable")
+                a, b, seg_cols, vis = a[up], b[up], seg_cols[up], vis[up]
         else:
-            cols = np.asarray(strand_colors, np.float64)
+            sid = np.repeat(np.arange(strands.n_strands), strands.counts)[a]
+            if strand_colors is None:
+                cols = np.tile([0.25, 0.15, 0.08], (strands.n_strands, 1))
+            else:
+                cols = np.asarray(strand_colors, np.float64)
+            seg_cols = cols[sid]
         canvas = (img[:, :, ::-1] * 255).astype(np.uint8).copy()
-        _draw_segments(canvas, uv[a[vis]], uv[b[vis]], cols[sid[vis]], line_width)
+        _draw_segments(canvas, uv[a[vis]], uv[b[vis]], seg_cols[vis], line_width)
         img = canvas[:, :, ::-1].astype(np.float32) / 255.0
     return img
 
@@ -79,7 +92,8 @@ def _draw_segments(
 ) -> None:
     """Anti-aliased lines ``pa[k] -> pb[k]`` (pixels, ``(K, 2)``) in ``colors`` (``(K, 3)`` RGB in
     [0, 1]) onto the BGR uint8 ``canvas``, in place: one OpenCV call per distinct 8-bit colour
-    (every segment of that colour at once), so tens of thousands of strands draw in a blink."""
+    (every segment of that colour at once), so tens of thousands of strands draw in a blink.
+    Colours are drawn in the order they first appear in ``colors``: later ones on top."""
     import cv2
 
     if not len(pa):
@@ -88,8 +102,11 @@ def _draw_segments(
     seg = np.round(np.stack([pa, pb], 1) * (1 << shift)).astype(np.int32)  # (K, 2, 2)
     bgr = np.clip(np.round(np.asarray(colors)[:, ::-1] * 255), 0, 255).astype(np.int64)
     key = (bgr[:, 0] << 16) | (bgr[:, 1] << 8) | bgr[:, 2]
-    order = np.argsort(key, kind="stable")
-    uniq, start = np.unique(key[order], return_index=True)
-    for c, lo, hi in zip(uniq.tolist(), start.tolist(), [*start[1:].tolist(), len(order)], strict=True):
+    _, first, group = np.unique(key, return_index=True, return_inverse=True)
+    rank = np.argsort(np.argsort(first))[group.ravel()]  # a colour's place by first appearance
+    order = np.argsort(rank, kind="stable")
+    _, start = np.unique(rank[order], return_index=True)
+    for lo, hi in zip(start.tolist(), [*start[1:].tolist(), len(order)], strict=True):
+        c = int(key[order[lo]])
         colour = ((c >> 16) & 255, (c >> 8) & 255, c & 255)
         cv2.polylines(canvas, seg[order[lo:hi]], False, colour, width, cv2.LINE_AA, shift)
