@@ -2,7 +2,8 @@
 URI, no scripts, no network) that shows what each stage produced.
 
 Sections: summary; metrics against the ground truth (when the capture has ``gt_strands.npz``);
-photographs next to renders of the reconstructed strands from the same cameras; stage 0
+photographs next to renders of the reconstructed strands from the same cameras (and of the
+ground truth, coloured by where SC is lost, when it is known); stage 0
 orientation maps; stage I Gaussians before and after the stage II filter; strands coloured by
 direction and by root status; the UV root-density map; stage timings and peak memory; the
 resolved configuration.
@@ -531,6 +532,13 @@ def build_report(
         "reconstructed strands over the head mesh; the ground-truth strands when known. Views "
         "marked held out were not used to fit stage I.</p>"
     )
+    loss = None
+    if gt is not None and gt.n_strands:
+        from strandcap.eval import THRESHOLDS, sc_loss_points
+
+        d_mm, a_deg = THRESHOLDS.get(region, THRESHOLDS["beard"])[-1]
+        loss_pts, loss_state = sc_loss_points(strands, gt, d_mm, a_deg)
+        loss = (loss_pts, LOSS_COLORS[loss_state], loss_state, f"{d_mm:g} mm / {a_deg:g} deg")
     for i in views:
         v = cap.views[i]
         factor = min(cfg.scale, cfg.max_side / max(v.width, v.height))
@@ -550,6 +558,17 @@ def build_report(
             figs.append(
                 _figure(
                     render_preview(cams, 0, cap.mesh, gt, query=q), f"{tag}: ground truth ({gt.n_strands})"
+                )
+            )
+        if loss is not None:
+            pts, colors, state, at = loss
+            img = render_preview(cams, 0, cap.mesh, pts, query=q, point_colors=colors, point_layers=state)
+            figs.append(
+                _figure(
+                    img,
+                    f"{tag}: where SC is lost at {at}: ground truth teal where its hair's best strand "
+                    "covers it; lost orange where another strand traces it, magenta where only "
+                    "neighbours pass, red where nothing does",
                 )
             )
         parts.append('<div class="row">' + "".join(figs) + "</div>")

@@ -150,6 +150,7 @@ def test_report_of_a_capture_with_ground_truth_has_the_metric_table(tiny_run, tm
     assert "by two or more" in page
     assert "no ground truth" not in page and "ground truth" in page
     assert page.count("1.000") >= 3
+    assert "where SC is lost at 0.5 mm / 30 deg" in page  # the ground truth by coverage, per view
 
 
 def test_report_of_a_folder_that_is_no_run_fails_cleanly(tmp_path):
@@ -183,7 +184,9 @@ def test_batched_strand_lines_match_one_opencv_call_per_segment():
     _draw_segments(fast, pa, pb, cols, 1)
     ref = np.full((64, 64, 3), 255, np.uint8)
     key = (np.round(cols[:, ::-1] * 255).astype(int) * [1 << 16, 1 << 8, 1]).sum(1)
-    order = np.argsort(key, kind="stable")
+    # colour by colour in the order each first appears (later colours on top), then input order
+    first = {c: i for i, c in reversed(list(enumerate(key.tolist())))}
+    order = sorted(range(len(key)), key=lambda k: (first[int(key[k])], k))
     for k in order:
         c = tuple(int(x) for x in np.round(cols[k, ::-1] * 255))
         p0 = tuple(int(v) for v in np.round(pa[k] * 16))
