@@ -152,11 +152,29 @@ def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file 
         obj = registry.read(kind, path)
         typer.echo(f"{path}: {obj}")
         if kind == "strands" and obj.n_strands:
+            from strandcap.core.conventions import HAIR_REGIONS
+
             L = obj.arc_lengths()
             typer.echo(
                 f"  length mm: min {L.min():.3g}  median {np.median(L):.3g}  max {L.max():.3g}"
                 f"; points per strand: median {int(np.median(obj.counts))}"
             )
+            codes = np.asarray(obj.region, np.int64)
+            if len(np.unique(codes)) > 1 or codes[0] != 0:
+                for c in np.unique(codes):
+                    m = codes == c
+                    name = HAIR_REGIONS[c] if 0 <= c < len(HAIR_REGIONS) else f"region {c}"
+                    typer.echo(
+                        f"  {name}: {int(m.sum())} strands, length median {np.median(L[m]):.3g} mm, "
+                        f"{int(obj.grounded[m].sum())} rooted"
+                    )
+            if obj.grounded.any():
+                uv = np.asarray(obj.root_uv)[obj.grounded]
+                with_uv = int(np.isfinite(uv).all(1).sum())
+                typer.echo(
+                    f"  roots: {int(obj.grounded.sum())} on the skin, {with_uv} with a UV"
+                    + ("" if with_uv == len(uv) else " (the rest were grounded on a mesh without UVs)")
+                )
 
     _guard(run)
 

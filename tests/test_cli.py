@@ -56,6 +56,13 @@ def test_convert_between_formats_with_units_and_mesh(tmp_path):
     assert r.returncode == 1 and "already exists" in r.stderr
     r = run("info", tmp_path / "b.usdc")
     assert r.returncode == 0 and "12 strands" in r.stdout
+    # per region (random regions) and the roots with a UV
+    from strandcap.core.conventions import HAIR_REGIONS
+
+    for code in np.unique(s.region):
+        n = int((s.region == code).sum())
+        assert f"  {HAIR_REGIONS[code]}: {n} strands" in r.stdout, r.stdout
+    assert f"roots: {int(s.grounded.sum())} on the skin, {int(s.grounded.sum())} with a UV" in r.stdout
 
 
 def test_bad_input_is_one_sentence_without_traceback_and_no_output(tmp_path):
