@@ -74,13 +74,18 @@ class SCBreakdown:
         return asdict(self)
 
 
-def _covered(gs, ps, want, d: float, a: float, k: int = 64, chunk: int = 200_000) -> np.ndarray:
+def _covered(
+    gs, ps, want, d: float, a: float, k: int = 64, chunk: int = 200_000, only: np.ndarray | None = None
+) -> np.ndarray:
     """``(P,)`` bool: GT sample with a predicted segment within ``d`` whose tangent there is
     within ``a`` (the evaluator's test, on the evaluator's samples): on strand ``want[i]`` only
-    (``(P,)``, -1: none), or on any strand where ``want`` is None. Candidates: the ``k``
+    (``(P,)``, -1: none), or on any strand where ``want`` is None; only the samples where
+    ``only`` (``(P,)`` bool) is set are tested, the rest are False. Candidates: the ``k``
     segments with the nearest midpoints."""
     covered = np.zeros(len(gs.points), bool)
     rows = np.arange(len(gs.points)) if want is None else np.flatnonzero(want >= 0)
+    if only is not None:
+        rows = rows[only[rows]]
     if not len(rows) or not len(ps.seg_a):
         return covered
     mid = 0.5 * (ps.seg_a + ps.seg_b)
@@ -163,7 +168,8 @@ def sc_breakdown(
     for d, a in _thresholds(thresholds, region):
         gs, ps, matched, best = match_ground_truth(pred, gt, d, a, spacing)
         covered = _covered(gs, ps, best[gs.strand], d, a) & matched
-        traced = _covered(gs, ps, None, min(close_mm, d), a) & matched
+        # only an uncovered sample's tracing counts (``_file_stretches``): test only those
+        traced = _covered(gs, ps, None, min(close_mm, d), a, only=matched & ~covered)
         cat, loss = _file_stretches(gs, covered, traced, matched, best, pred, d)
         lost = np.bincount(cat, weights=loss, minlength=len(CATEGORIES))
         places = np.bincount(cat, minlength=len(CATEGORIES))
@@ -201,7 +207,7 @@ def sc_loss_points(
     d, a = float(distance_mm), float(angle_deg)
     gs, ps, matched, best = match_ground_truth(pred, gt, d, a)
     covered = _covered(gs, ps, best[gs.strand], d, a) & matched
-    traced = _covered(gs, ps, None, min(close_mm, d), a) & matched
+    traced = _covered(gs, ps, None, min(close_mm, d), a, only=matched & ~covered)
     state = np.where(covered, 0, np.where(traced, 1, np.where(matched, 2, 3))).astype(np.int8)
     return Strands(gs.points.astype(np.float32), gs.offsets), state
 
