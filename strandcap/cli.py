@@ -87,6 +87,16 @@ def _why_no_strands(path, g, head, query, unit_mm: float) -> str:
     )
 
 
+def _check_picture_path(path: Path, overwrite: bool) -> None:
+    """A ``--preview`` path a picture can be written to, checked before any work is done."""
+    if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise StrandcapError(f"{path}: --preview must be a .png or .jpg picture")
+    if not path.parent.is_dir():
+        raise StrandcapError(f"{path.parent}: --preview folder does not exist")
+    if path.exists() and not overwrite:
+        raise StrandcapError(f"{path}: already exists (pass --overwrite to replace it)")
+
+
 def _with_unit(fn, unit):
     if unit is None:
         return {}
@@ -829,12 +839,7 @@ def trace_cmd(
         if not out.parent.is_dir():
             raise StrandcapError(f"{out.parent}: output folder does not exist")
         if preview is not None:
-            if preview.suffix.lower() not in (".png", ".jpg", ".jpeg"):
-                raise StrandcapError(f"{preview}: --preview must be a .png or .jpg picture")
-            if not preview.parent.is_dir():
-                raise StrandcapError(f"{preview.parent}: --preview folder does not exist")
-            if preview.exists() and not overwrite:
-                raise StrandcapError(f"{preview}: already exists (pass --overwrite to replace it)")
+            _check_picture_path(preview, overwrite)
         unit_mm = parse_unit_mm(unit)
         g_vec = _parse_vector(gravity, "--gravity") if gravity else None
         evidence = None
@@ -1039,10 +1044,7 @@ def eval_cmd(
         if preview is not None:
             if mesh is None:
                 raise StrandcapError("--preview draws the strands over the head mesh: give it with --mesh")
-            if preview.suffix.lower() not in (".png", ".jpg", ".jpeg"):
-                raise StrandcapError(f"{preview}: --preview must be a .png or .jpg picture")
-            if not preview.parent.is_dir():
-                raise StrandcapError(f"{preview.parent}: --preview folder does not exist")
+            _check_picture_path(preview, overwrite=True)
         p, g = read_strands(pred), read_strands(gt)
         t = time.perf_counter()
         if region == "auto":
