@@ -97,6 +97,20 @@ def _check_picture_path(path: Path, overwrite: bool) -> None:
         raise StrandcapError(f"{path}: already exists (pass --overwrite to replace it)")
 
 
+def _loss_picture(pred, gt, mesh: Path, threshold, path: Path, record: dict) -> None:
+    """``eval --preview``: the loss picture at ``threshold`` ``(d mm, a deg)``, or each region
+    at its own where None, written to ``path`` and named in ``record``."""
+    from strandcap.io import read_mesh
+    from strandcap.io.images import write_image
+    from strandcap.report import loss_preview
+
+    d, a = threshold if threshold is not None else (None, None)
+    write_image(path, loss_preview(pred, gt, read_mesh(mesh), d, a))
+    at = f"{d:g} mm / {a:g} deg" if threshold is not None else "each region's loosest threshold"
+    typer.echo(f"where SC is lost at {at}: {path}")
+    record["preview"] = str(path)
+
+
 def _with_unit(fn, unit):
     if unit is None:
         return {}
@@ -1008,9 +1022,9 @@ def eval_cmd(
         Path | None,
         typer.Option(
             help="Also write a picture (.png or .jpg; needs --mesh) of where SC is lost at the "
-            "loosest threshold: the ground truth coloured point by point (covered; lost to "
-            "another strand, near only neighbours, or with nothing near) from three views, and "
-            "the predicted strands."
+            "loosest threshold (with --region auto, each region's): the ground truth coloured "
+            "point by point (covered; lost to another strand, near only neighbours, or with "
+            "nothing near) from three views, and the predicted strands."
         ),
     ] = None,
     support_mm: Annotated[
@@ -1037,9 +1051,9 @@ def eval_cmd(
             )
         if not support_mm > 0:
             raise StrandcapError(f"--support-mm must be positive, got {support_mm}")
-        if region == "auto" and (explain or doubling_share or gaussians is not None or preview is not None):
+        if region == "auto" and (explain or doubling_share or gaussians is not None):
             raise StrandcapError(
-                "--explain, --doubling, --gaussians and --preview score one region: give it with --region"
+                "--explain, --doubling and --gaussians score one region: give it with --region"
             )
         if preview is not None:
             if mesh is None:
@@ -1054,8 +1068,10 @@ def eval_cmd(
             for name, ev in by_region.items():
                 typer.echo(format_table(ev, f"{pred} vs {gt}: {name}"))
             typer.echo(f"({time.perf_counter() - t:.1f} s)")
+            record = {"regions": {name: ev.to_dict() for name, ev in by_region.items()}}
+            if preview is not None:
+                _loss_picture(p, g, mesh, None, preview, record)
             if json_out:
-                record = {"regions": {name: ev.to_dict() for name, ev in by_region.items()}}
                 write_text_atomic(json_out, json.dumps(record, indent=1))
             return
         ev = evaluate(p, g, region=region)
@@ -1090,14 +1106,7 @@ def eval_cmd(
             typer.echo(b.summary())
             record["support"] = b.to_dict()
         if preview is not None:
-            from strandcap.io import read_mesh
-            from strandcap.io.images import write_image
-            from strandcap.report import loss_preview
-
-            d, a = THRESHOLDS[region][-1]
-            write_image(preview, loss_preview(p, g, read_mesh(mesh), d, a))
-            typer.echo(f"where SC is lost at {d:g} mm / {a:g} deg: {preview}")
-            record["preview"] = str(preview)
+            _loss_picture(p, g, mesh, THRESHOLDS[region][-1], preview, record)
         if json_out:
             write_text_atomic(json_out, json.dumps(record, indent=1))
 

@@ -137,8 +137,8 @@ def loss_preview(
     pred: Strands,
     gt: Strands,
     mesh: HeadMesh,
-    distance_mm: float,
-    angle_deg: float,
+    distance_mm: float | None,
+    angle_deg: float | None,
     up=(0.0, 1.0, 0.0),
     query=None,
     size: int = 640,
@@ -149,7 +149,9 @@ def loss_preview(
     its hair's best strand teal; lost where another strand traces it orange, where only
     neighbouring strands pass magenta, where nothing does red; lost points drawn on top), and
     the predicted strands by direction from the front. Framed on the ground truth as
-    :func:`groom_preview` frames a groom."""
+    :func:`groom_preview` frames a groom. ``distance_mm`` / ``angle_deg`` None: each region of
+    a full-face groom at its own loosest threshold
+    (:func:`strandcap.eval.by_region.sc_loss_points_by_region`)."""
     from strandcap.eval import sc_loss_points
     from strandcap.geometry import MeshQuery
     from strandcap.render.preview import render_preview
@@ -158,15 +160,21 @@ def loss_preview(
         raise StrandcapError("loss_preview: the ground truth holds no strands")
     q = query or MeshQuery(mesh)
     cams = _framing(gt, mesh, q, up, size)
-    points, state = sc_loss_points(pred, gt, distance_mm, angle_deg)
+    if distance_mm is None or angle_deg is None:
+        from strandcap.eval.by_region import sc_loss_points_by_region
+
+        points, state = sc_loss_points_by_region(pred, gt)
+        at = "each region's loosest threshold"
+    else:
+        points, state = sc_loss_points(pred, gt, distance_mm, angle_deg)
+        at = f"{distance_mm:g} mm / {angle_deg:g} deg"
     colors = LOSS_COLORS[state]
     panels = []
     for i, text in enumerate(
         [
-            f"ground truth at {distance_mm:g} mm / {angle_deg:g} deg: teal covered, orange another "
-            "strand, magenta neighbours, red nothing",
-            "40 deg one side",
-            "40 deg the other side",
+            f"ground truth where SC is lost at {at}",
+            "40 deg aside: teal covered, orange by another strand",
+            "40 deg aside: magenta near only neighbours, red nothing near",
         ]
     ):
         img = render_preview(cams, i, mesh, points, query=q, point_colors=colors, point_layers=state)

@@ -260,3 +260,25 @@ def test_a_full_face_scores_each_region_at_its_thresholds_and_beard_family_stran
     assert [s.distance_mm for s in scores["eyebrow"].scores] == [0.1, 0.2, 0.5]
     assert scores["eyebrow"].scores[0].f1 == 0.0 and scores["eyebrow"].scores[1].f1 == pytest.approx(1.0)
     assert all(s.f1 == pytest.approx(1.0) and s.sc == pytest.approx(1.0) for s in scores["beard"].scores)
+
+
+def test_loss_points_of_a_full_face_take_each_region_at_its_loosest_threshold():
+    from strandcap.core import region_code
+    from strandcap.eval import evaluate_by_region
+    from strandcap.eval.by_region import sc_loss_points_by_region
+
+    x = np.linspace(0.0, 8.0, 41)
+    brow = [np.stack([x, np.full_like(x, 3.0 * k), np.zeros_like(x)], 1) for k in range(3)]
+    beard = [np.stack([x, np.full_like(x, 20.0 + 3.0 * k), np.zeros_like(x)], 1) for k in range(3)]
+    codes = np.array([region_code("eyebrow")] * 3 + [region_code("beard")] * 3, np.int8)
+    gt = Strands.from_list(brow + beard, region=codes)
+    # the brow shifted 0.7 mm (off at its loosest 0.5 mm), the beard 0.7 mm too (within its 1 mm);
+    # the beard's strands called mustache, which scores the beard
+    pred_codes = np.where(codes == region_code("beard"), region_code("mustache"), codes).astype(np.int8)
+    pred = Strands.from_list([p + [0.0, 0.7, 0.0] for p in brow + beard], region=pred_codes)
+    pts, state = sc_loss_points_by_region(pred, gt)
+    assert pts.n_strands == 6 and len(state) == pts.n_points
+    is_brow = np.repeat(np.arange(6) < 3, pts.counts)
+    assert (state[is_brow] == 3).all() and (state[~is_brow] == 0).all()
+    scores = evaluate_by_region(pred, gt)
+    assert scores["eyebrow"].scores[-1].sc == 0.0 and scores["beard"].scores[-1].sc == pytest.approx(1.0)

@@ -42,3 +42,28 @@ def evaluate_by_region(pred: Strands, gt: Strands, thresholds=None) -> dict[str,
             pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)], thresholds=thresholds, region=region
         )
     return out
+
+
+def sc_loss_points_by_region(pred: Strands, gt: Strands) -> tuple[Strands, np.ndarray]:
+    """:func:`strandcap.eval.sc_loss_points` of every region the ground truth holds, each
+    against its family's predicted strands at its loosest threshold, as one groom: ``(gt's
+    points as the evaluator counts them, region by region, state (P,) int8)``."""
+    from strandcap.eval.breakdown import sc_loss_points
+    from strandcap.eval.metrics import THRESHOLDS
+
+    gt_names = np.array(gt.region_names, object)
+    gt_names = np.where(gt_names == "unknown", "beard", gt_names)
+    pred_names = np.array(pred.region_names, object)
+    parts, states = [], []
+    for region in HAIR_REGIONS[1:]:
+        mine = gt_names == region
+        if not mine.any():
+            continue
+        theirs = np.isin(pred_names, family_of(region))
+        d, a = THRESHOLDS[region][-1]
+        pts, state = sc_loss_points(pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)], d, a)
+        parts.append(pts)
+        states.append(state)
+    if not parts:
+        return Strands.empty(), np.zeros(0, np.int8)
+    return Strands.concatenate(parts), np.concatenate(states)
