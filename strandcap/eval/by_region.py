@@ -29,19 +29,23 @@ def evaluate_by_region(pred: Strands, gt: Strands, thresholds=None) -> dict[str,
     """``{region: Evaluation}`` for every region the ground truth holds (unknown counted as
     beard), in ``HAIR_REGIONS`` order: that region's GT strands against the predicted strands
     of its family, at the region's thresholds (or ``thresholds`` for all)."""
+    return {
+        region: evaluate(p, g, thresholds=thresholds, region=region)
+        for region, p, g in _region_pairs(pred, gt)
+    }
+
+
+def _region_pairs(pred: Strands, gt: Strands):
+    """``(region, its family's predicted strands, its GT strands)`` for every region the ground
+    truth holds (unknown counted as beard), in ``HAIR_REGIONS`` order."""
     gt_names = np.array(gt.region_names, object)
     gt_names = np.where(gt_names == "unknown", "beard", gt_names)
     pred_names = np.array(pred.region_names, object)
-    out = {}
     for region in HAIR_REGIONS[1:]:
         mine = gt_names == region
-        if not mine.any():
-            continue
-        theirs = np.isin(pred_names, family_of(region))
-        out[region] = evaluate(
-            pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)], thresholds=thresholds, region=region
-        )
-    return out
+        if mine.any():
+            theirs = np.isin(pred_names, family_of(region))
+            yield region, pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)]
 
 
 def sc_loss_points_by_region(pred: Strands, gt: Strands) -> tuple[Strands, np.ndarray]:
@@ -51,17 +55,9 @@ def sc_loss_points_by_region(pred: Strands, gt: Strands) -> tuple[Strands, np.nd
     from strandcap.eval.breakdown import sc_loss_points
     from strandcap.eval.metrics import THRESHOLDS
 
-    gt_names = np.array(gt.region_names, object)
-    gt_names = np.where(gt_names == "unknown", "beard", gt_names)
-    pred_names = np.array(pred.region_names, object)
     parts, states = [], []
-    for region in HAIR_REGIONS[1:]:
-        mine = gt_names == region
-        if not mine.any():
-            continue
-        theirs = np.isin(pred_names, family_of(region))
-        d, a = THRESHOLDS[region][-1]
-        pts, state = sc_loss_points(pred[np.flatnonzero(theirs)], gt[np.flatnonzero(mine)], d, a)
+    for region, p, g in _region_pairs(pred, gt):
+        pts, state = sc_loss_points(p, g, *THRESHOLDS[region][-1])
         parts.append(pts)
         states.append(state)
     if not parts:
