@@ -69,12 +69,27 @@ def _kind_of(path: Path) -> str:
     return "strands"
 
 
-def _why_no_strands(path, g, head, query, unit_mm: float) -> str:
+def _why_no_strands(path, g, head, query, unit_mm: float, filter_cfg=None) -> str:
     """One sentence on why ``trace`` found no strands, with the figures that point at the
-    usual causes: Gaussians in another unit (their extent against the mesh's) or another frame
-    (their distance from it)."""
+    usual causes: Gaussians that filtering drops (each test's count, with ``filter_cfg``), in
+    another unit (their extent against the mesh's) or another frame (their distance from it)."""
     import numpy as np
 
+    if filter_cfg is not None:
+        from strandcap.stages.tracing.filtering import effective_rank, filter_mask, needle_span_mm
+
+        if not filter_mask(g, filter_cfg, None).any():
+            c = filter_cfg
+            fails = (
+                (g.opacities <= c.min_opacity, f"opacity {c.min_opacity:g} or less"),
+                (effective_rank(g.log_scales) >= c.max_erank, f"effective rank {c.max_erank:g} or more"),
+                (needle_span_mm(g, c) > c.max_needle_mm, f"longer than {c.max_needle_mm:g} mm"),
+            )
+            why = ", ".join(f"{int(m.sum())} {text}" for m, text in fails if m.any())
+            return (
+                f"{path}: no strands could be traced; none of its {len(g)} Gaussians passes stage "
+                f"II's filter ({why}; read at --unit {unit_mm:g} mm per unit)"
+            )
     means = np.asarray(g.means, np.float64)
     pick = np.random.default_rng(0).choice(len(means), size=min(len(means), 2000), replace=False)
     dist = float(np.median(query.closest(means[pick]).distance))
@@ -900,7 +915,8 @@ def trace_cmd(
                 on_step("ground", time.perf_counter() - t, f"{int(s.grounded.sum())} of {s.n_strands} rooted")
             s = smooth_after_grounding(s, tcfg, on_step)
         if s.n_strands == 0:
-            raise StrandcapError(_why_no_strands(gaussians, g, head, query, unit_mm))
+            why = _why_no_strands(gaussians, g, head, query, unit_mm, tcfg.with_presets().filter)
+            raise StrandcapError(why)
         picture = None
         if preview is not None:  # drawn before anything is written: no partial output
             from strandcap.report import groom_preview

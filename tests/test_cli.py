@@ -248,6 +248,24 @@ def test_trace_that_finds_no_strands_says_where_the_gaussians_lie(eyebrow_gaussi
     assert not out.exists() and not (d / "moved.usdc.json").exists()
 
 
+def test_trace_whose_gaussians_all_fail_the_filter_names_the_tests(eyebrow_gaussians):
+    from strandcap.core import GaussianSet
+    from strandcap.io import read_gaussians, write_gaussians
+
+    d = eyebrow_gaussians
+    g = read_gaussians(d / "gaussians.ply")
+    # scales in the wrong exponent: every needle ~1e13 mm long (and must not be split)
+    huge = GaussianSet(g.means, g.log_scales + np.float32(30), g.quats, g.opacity_logits, g.sh)
+    write_gaussians(huge, d / "huge.ply")
+    out = d / "huge.usdc"
+    r = run("trace", d / "huge.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert "huge.ply: no strands could be traced; none of its" in line, line
+    assert f"{len(g)} longer than 10 mm" in line, line
+    assert not out.exists() and not (d / "huge.usdc.json").exists()
+
+
 def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):
     from strandcap.core import HeadMesh
     from strandcap.io import read_mesh

@@ -51,6 +51,18 @@ def test_filter_keeps_needles_outside_the_mesh_only():
     np.testing.assert_array_equal(keep, [True, True, False, False])
 
 
+def test_filter_drops_needles_longer_than_max_needle_mm():
+    # span = 2 sigma: 9.6 mm kept, 10.4 mm dropped; a floater of e^30 mm would split into
+    # ~1e13 points, so it must go before splitting
+    g = needles([[0, 0, 0], [0, 1, 0], [0, 2, 0]], [[1, 0, 0]] * 3, sigma_major=4.8)
+    g.log_scales[1, 0] = np.log(5.2)
+    g.log_scales[2, 0] = 30.0
+    np.testing.assert_array_equal(filter_mask(g, FilterConfig()), [True, False, False])
+    np.testing.assert_array_equal(filter_mask(g, FilterConfig(max_needle_mm=11.0)), [True, True, False])
+    op = split_needles(g.subset(filter_mask(g, FilterConfig())), FilterConfig())
+    assert len(op) == 97  # floor(9.6 / 0.1) + 1
+
+
 def test_split_needles_every_0_1_mm_along_the_axis():
     g = needles([[0, 0, 0]], [[0, 1, 0]], sigma_major=0.25)
     op = split_needles(g, FilterConfig())

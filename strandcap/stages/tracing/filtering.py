@@ -33,6 +33,10 @@ class FilterConfig:
         remove_inside_mesh: prune Gaussians whose centre is inside the tracked mesh (paper).
         split_spacing_mm: split needles along the axis every this many mm (paper: 0.1).
         split_extent_sigma: a needle spans +-this many sigmas along its axis when split.
+        max_needle_mm: drop Gaussians whose split span (2 x ``split_extent_sigma`` x largest
+            scale) is longer than this. Chosen, the paper gives no value: stage I's longest
+            needle on the demo brows spans 4 mm, and a huge floater from another 3DGS tool
+            would otherwise split into millions of points.
     """
 
     min_opacity: float = 0.05
@@ -40,6 +44,7 @@ class FilterConfig:
     remove_inside_mesh: bool = True
     split_spacing_mm: float = 0.1
     split_extent_sigma: float = 1.0
+    max_needle_mm: float = 10.0
 
 
 @dataclass
@@ -93,9 +98,15 @@ def effective_rank(log_scales: np.ndarray) -> np.ndarray:
     return np.exp(-np.sum(q * np.log(np.maximum(q, 1e-300)), axis=1))
 
 
+def needle_span_mm(g: GaussianSet, cfg: FilterConfig) -> np.ndarray:
+    """``(N,)`` length, mm, that :func:`split_needles` spreads each Gaussian's points over."""
+    return 2.0 * cfg.split_extent_sigma * np.exp(g.log_scales.max(1).astype(np.float64))
+
+
 def filter_mask(g: GaussianSet, cfg: FilterConfig, mesh_query=None) -> np.ndarray:
     """Which Gaussians survive filtering: ``(N,)`` bool."""
     keep = (g.opacities > cfg.min_opacity) & (effective_rank(g.log_scales) < cfg.max_erank)
+    keep &= needle_span_mm(g, cfg) <= cfg.max_needle_mm
     if cfg.remove_inside_mesh and mesh_query is not None and keep.any():
         idx = np.flatnonzero(keep)
         keep[idx[mesh_query.contains(g.means[idx])]] = False

@@ -27,6 +27,7 @@ from strandcap.stages.tracing.filtering import (
     MeanShiftConfig,
     filter_mask,
     mean_shift,
+    needle_span_mm,
     split_needles,
 )
 from strandcap.stages.tracing.regions import gaussian_region_codes
@@ -49,6 +50,7 @@ StepCallback = Callable[[str, float, str], None]
 POSITIVE_FIELDS = frozenset(
     {
         "filter.split_spacing_mm",
+        "filter.max_needle_mm",
         "mean_shift.sigma_p_mm",
         "mean_shift.sigma_d_deg",
         "mean_shift.radius_mm",
@@ -349,7 +351,9 @@ def trace_gaussians(
         t = now
 
     keep = filter_mask(g, cfg.filter, query)
-    done("filter", f"{int(keep.sum())} of {len(g)} Gaussians kept")
+    too_long = int((needle_span_mm(g, cfg.filter) > cfg.filter.max_needle_mm).sum())
+    also = f"; {too_long} longer than {cfg.filter.max_needle_mm:g} mm dropped" if too_long else ""
+    done("filter", f"{int(keep.sum())} of {len(g)} Gaussians kept{also}")
     kept = g.subset(keep)
     axes = None
     if evidence is not None and cfg.reorient.enabled and len(kept):
