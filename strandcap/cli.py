@@ -850,6 +850,7 @@ def trace_cmd(
         from strandcap.io import registry
         from strandcap.io.atomic import write_text_atomic
         from strandcap.logging_utils import progress
+        from strandcap.resources import MemoryLimitError
         from strandcap.stages.grounding import GROUNDING_REGIONS
         from strandcap.stages.grounding import ground as ground_strands
         from strandcap.stages.tracing import (
@@ -908,7 +909,10 @@ def trace_cmd(
             query = MeshQuery(head)
             if evidence is not None:
                 evidence.mesh_depths = [query.depth_map(cap.cameras, i) for i in range(len(cap.views))]
-            s = trace_gaussians(g, head, tcfg, query, on_step, evidence=evidence)
+            try:
+                s = trace_gaussians(g, head, tcfg, query, on_step, evidence=evidence)
+            except MemoryLimitError as e:
+                raise StrandcapError(f"{gaussians}: {e}") from None
             if ground:
                 t = time.perf_counter()
                 s = ground_strands(s, head, g_vec, gcfg, query)

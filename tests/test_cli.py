@@ -1,6 +1,7 @@
 """The strandcap command: subcommands, help, and clean failures on bad input."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -11,9 +12,13 @@ from helpers import random_strands, uv_sphere, write_native_capture
 from strandcap.io import read_strands, write_mesh, write_strands
 
 
-def run(*args):
+def run(*args, env=None):
     return subprocess.run(
-        [sys.executable, "-m", "strandcap.cli", *map(str, args)], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "strandcap.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=None if env is None else {**os.environ, **env},
     )
 
 
@@ -264,6 +269,20 @@ def test_trace_whose_gaussians_all_fail_the_filter_names_the_tests(eyebrow_gauss
     assert "huge.ply: no strands could be traced; none of its" in line, line
     assert f"{len(g)} longer than 10 mm" in line, line
     assert not out.exists() and not (d / "huge.usdc.json").exists()
+
+
+def test_trace_too_large_for_the_memory_left_is_refused_before_it_starts(eyebrow_gaussians):
+    d = eyebrow_gaussians
+    out = d / "capped.npz"
+    args = ("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    r = run(*args, env={"STRANDCAP_MEMORY_LIMIT_GB": "0.01"})
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert "gaussians.ply: stages II+III on" in line and "would need about" in line, line
+    assert "leaves 0.01 GB" in line and "STRANDCAP_MEMORY_CHECK=off" in line, line
+    assert not out.exists() and not (d / "capped.npz.json").exists()
+    r = run(*args, env={"STRANDCAP_MEMORY_LIMIT_GB": "0.01", "STRANDCAP_MEMORY_CHECK": "off"})
+    assert r.returncode == 0 and out.exists(), r.stderr
 
 
 def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):

@@ -133,6 +133,11 @@ class OrientedPoints:
         return len(self.points)
 
 
+def split_counts(g: GaussianSet, cfg: FilterConfig) -> np.ndarray:
+    """``(N,)`` int64: how many points :func:`split_needles` makes of each Gaussian."""
+    return np.floor(needle_span_mm(g, cfg) / cfg.split_spacing_mm + 1e-6).astype(np.int64) + 1
+
+
 def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = None) -> OrientedPoints:
     """Resample every Gaussian along its principal axis every ``split_spacing_mm`` over
     +-``split_extent_sigma`` sigmas of its largest scale (at least one point, at the centre).
@@ -141,9 +146,7 @@ def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = N
     multi-view directions); the extent stays the largest scale's, the Gaussian's evidence of
     how far its hair runs."""
     axes = g.principal_axes() if axes is None else np.asarray(axes, np.float64)
-    sigma = np.exp(g.log_scales.max(1).astype(np.float64))
-    half = cfg.split_extent_sigma * sigma
-    n = np.floor(2 * half / cfg.split_spacing_mm + 1e-6).astype(np.int64) + 1
+    n = split_counts(g, cfg)
     parent = np.repeat(np.arange(len(g)), n)
     start = np.repeat(np.cumsum(n) - n, n)
     j = np.arange(parent.size) - start

@@ -20,6 +20,7 @@ import numpy as np
 from strandcap.config_checks import value_problems
 from strandcap.core import HAIR_REGIONS, Cameras, GaussianSet, HeadMesh, Strands, region_code
 from strandcap.geometry.hair_regions import FALLBACK_REGION, require_region_labels, strand_region_codes
+from strandcap.resources import check_memory, trace_peak_bytes
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
     MEAN_SHIFT_PRESETS,
@@ -28,6 +29,7 @@ from strandcap.stages.tracing.filtering import (
     filter_mask,
     mean_shift,
     needle_span_mm,
+    split_counts,
     split_needles,
 )
 from strandcap.stages.tracing.regions import gaussian_region_codes
@@ -379,6 +381,10 @@ def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None) -> Stran
     """Split -> mean-shift -> trace -> stitch of filtered Gaussians (``axes``: ``(N, 3)`` or
     None), each step reported to ``done(name, summary)`` when given."""
     report = done or (lambda name, summary: None)
+    n_points = int(split_counts(kept, cfg.filter).sum())
+    check_memory(
+        trace_peak_bytes(n_points), f"stages II+III on {len(kept)} Gaussians ({n_points} split points)"
+    )
     pts = split_needles(kept, cfg.filter, axes)
     report("split", f"{len(pts)} points")
     pts = mean_shift(pts, cfg.mean_shift_config())
