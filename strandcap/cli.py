@@ -198,6 +198,12 @@ def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file 
                 f"  length mm: min {L.min():.3g}  median {np.median(L):.3g}  max {L.max():.3g}"
                 f"; points per strand: median {int(np.median(obj.counts))}"
             )
+            if obj.widths is not None:
+                w = np.asarray(obj.widths, np.float64)
+                typer.echo(
+                    f"  widths mm: root median {np.median(w[obj.offsets[:-1]]):.3g}, "
+                    f"tip median {np.median(w[obj.offsets[1:] - 1]):.3g}"
+                )
             codes = np.asarray(obj.region, np.int64)
             if len(np.unique(codes)) > 1 or codes[0] != 0:
                 for c in np.unique(codes):

@@ -409,10 +409,19 @@ def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians)
     assert rec["tracing"]["trace"]["cylinder_mm"] == 0.2 and rec["trace_preset"]["cylinder_mm"] == 0.2
     assert rec["tracing"]["trace"]["radius_mm"] == 0.2  # the rest of the eyebrow preset stays
     assert rec["grounding"]["eyebrow"]["method"] == "proximity"
+    r = run(*args[:-1], d / "thin.npz", "--set", "grounding.widths.eyebrow_mm=0.05")
+    assert r.returncode == 0, r.stderr
+    thin = read_strands(d / "thin.npz")
+    np.testing.assert_allclose(thin.widths[thin.offsets[:-1]], 0.05, rtol=1e-6)  # at every root
+    np.testing.assert_allclose(thin.widths[thin.offsets[1:] - 1], 0.015, rtol=1e-5)  # 30% at the tips
+    r = run("info", d / "thin.npz")
+    assert "widths mm: root median 0.05, tip median 0.015" in r.stdout, r.stdout
     for bad, words in [
         ("tracing.trace.cylinder=0.2", "unknown field 'cylinder'"),
         ("tracing.trace.cylinder_mm=wide", "not a valid float"),
         ("tracing.trace.cylinder_mm=-1", "tracing.trace.cylinder_mm"),
+        ("grounding.widths.tip_share=1.5", "grounding.widths.tip_share"),
+        ("grounding.widths.eyebrow_mm=0", "grounding.widths.eyebrow_mm"),
     ]:
         r = run(*args[:-1], d / "bad.npz", "--set", bad)
         assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -305,3 +305,22 @@ def test_ground_dispatches_by_region_and_labels():
     )
     out = ground(Strands.from_list([poly[::-1]]), labelled, G)
     assert out.region_names == ["beard"] and out.grounded.all()
+
+
+def test_widths_taper_from_each_regions_root_diameter_to_the_tip():
+    from strandcap.core import region_code
+    from strandcap.stages.grounding import WidthConfig, taper_widths, taper_widths_reference
+
+    line = np.c_[np.zeros(11), np.linspace(0.0, 5.0, 11), np.zeros(11)]
+    bent = np.r_[line[:6], line[5] + np.c_[np.linspace(0.5, 2.5, 5), np.zeros(5), np.zeros(5)]]
+    s = Strands.from_list([line, bent, line])
+    s.region[:] = [region_code("eyebrow"), region_code("eyelash"), region_code("unknown")]
+    s.grounded[:] = [True, True, False]
+    w = taper_widths(s).widths
+    np.testing.assert_allclose(w[:11], 0.075 * np.linspace(1.0, 0.3, 11), rtol=1e-6)  # linear in arc
+    assert w[11] == pytest.approx(0.1) and w[s.offsets[2] - 1] == pytest.approx(0.03)
+    np.testing.assert_allclose(w[s.offsets[2] :], 0.09, rtol=1e-6)  # no root known: no taper
+    np.testing.assert_allclose(w, taper_widths_reference(s), rtol=1e-6)
+    assert taper_widths(s, WidthConfig(enabled=False)).widths is None
+    cfg = WidthConfig(eyebrow_mm=0.05, tip_share=1.0)
+    np.testing.assert_allclose(taper_widths(s, cfg).widths[:11], 0.05, rtol=1e-6)

@@ -26,6 +26,7 @@ from strandcap.stages.grounding.regions import (
     ground,
     strand_regions,
 )
+from strandcap.stages.grounding.widths import WidthConfig, taper_widths, taper_widths_reference
 
 __all__ = [
     "GROUNDING_REGIONS",
@@ -34,6 +35,7 @@ __all__ = [
     "EyebrowGroundingConfig",
     "EyelashGroundingConfig",
     "GroundingConfig",
+    "WidthConfig",
     "beard_root_ends",
     "complete_flying",
     "complete_flying_reference",
@@ -48,5 +50,7 @@ __all__ = [
     "hair_region_of_label",
     "snap_roots",
     "strand_regions",
+    "taper_widths",
+    "taper_widths_reference",
     "vote_roots",
 ]

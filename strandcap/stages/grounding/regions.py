@@ -20,6 +20,7 @@ from strandcap.geometry.hair_regions import require_region_labels, strand_region
 from strandcap.stages.grounding.beard import BeardGroundingConfig, ground_beard
 from strandcap.stages.grounding.eyebrow import EyebrowGroundingConfig, ground_eyebrow
 from strandcap.stages.grounding.eyelash import EyelashGroundingConfig, ground_eyelash
+from strandcap.stages.grounding.widths import WidthConfig, taper_widths
 
 log = logging.getLogger(__name__)
 
@@ -39,9 +40,16 @@ POSITIVE_FIELDS = frozenset(
         "eyebrow.tips.window_mm",
         "eyelash.completion.neighbours",
         "eyebrow.completion.neighbours",
+        "widths.eyelash_mm",
+        "widths.eyebrow_mm",
+        "widths.mustache_mm",
+        "widths.stubble_mm",
+        "widths.beard_mm",
     }
 )
-FRACTION_FIELDS = frozenset({"beard.gravity_weight", "beard.vote_fraction", "eyelash.vote_fraction"})
+FRACTION_FIELDS = frozenset(
+    {"beard.gravity_weight", "beard.vote_fraction", "eyelash.vote_fraction", "widths.tip_share"}
+)
 SIGNED_FIELDS = frozenset({"eyebrow.front", "eyebrow.midline"})
 
 
@@ -56,12 +64,15 @@ class GroundingConfig:
         beard: rule for beard, mustache and stubble (its ``region`` field is set per call).
         eyelash: rule for eyelashes.
         eyebrow: rule for eyebrows.
+        widths: each region's root diameter and the taper to the tip, written with the
+            strands (:mod:`strandcap.stages.grounding.widths`; a style, not a measurement).
     """
 
     region: str = "auto"
     beard: BeardGroundingConfig = field(default_factory=BeardGroundingConfig)
     eyelash: EyelashGroundingConfig = field(default_factory=EyelashGroundingConfig)
     eyebrow: EyebrowGroundingConfig = field(default_factory=EyebrowGroundingConfig)
+    widths: WidthConfig = field(default_factory=WidthConfig)
 
     def problems(self) -> list[str]:
         """What is wrong with the values, one sentence each (empty when all is well): every
@@ -120,4 +131,4 @@ def ground(
             parts.append(ground_eyebrow(part, mesh, gravity, cfg.eyebrow, q))
         else:
             parts.append(ground_beard(part, mesh, gravity, replace(cfg.beard, region=name), q))
-    return Strands.concatenate(parts) if parts else Strands.empty()
+    return taper_widths(Strands.concatenate(parts), cfg.widths) if parts else Strands.empty()
