@@ -49,6 +49,7 @@ and stacked share against the GT's, the GT length traced once and twice for its 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -67,6 +68,7 @@ from strandcap.core.errors import StrandcapError  # noqa: E402
 from strandcap.eval import THRESHOLDS, doubling, evaluate, evaluate_by_region, sc_breakdown  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.pipeline import stage_one_support  # noqa: E402
+from strandcap.resources import trace_peak_bytes  # noqa: E402
 from strandcap.stages.grounding import (  # noqa: E402
     BeardGroundingConfig,
     EyebrowGroundingConfig,
@@ -807,6 +809,10 @@ def _scale_rows(skin, work: Path):
         if r.returncode != 0:
             raise SystemExit(r.stderr)
         peak = float(r.stderr.rsplit("PEAK_RSS_MB", 1)[1].split()[0])
+        # strandcap.resources' estimate from the split count the run logged, beside the peak
+        split = re.search(r"split\s+[\d.]+ s\s+(\d+) points", r.stderr)
+        n_split = int(split.group(1)) if split else 0
+        estimate = trace_peak_bytes(n_split) / 2**30
         rec = json.loads(Path(str(out) + ".json").read_text())
         s = read_strands(out)
         ev = evaluate(s, gt, region="beard")
@@ -817,7 +823,8 @@ def _scale_rows(skin, work: Path):
                 "benchmark": f"{label}: {len(g)} Gaussians -> {s.n_strands} strands (GT {gt.n_strands}); "
                 + ", ".join(f"{k} {v:.1f} s" for k, v in rec["timings_s"].items()),
                 "value": f"stages II+III {compute:.0f} s (command {wall:.0f} s incl. reading/writing), "
-                f"peak {peak / 1024:.2f} GB; F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}; "
+                f"peak {peak / 1024:.2f} GB (the memory check's estimate from {n_split} split points: "
+                f"{estimate:.2f} GB); F1, SC {fmt_scores(ev)}; root acc {fmt_roots(ev)}; "
                 f"{stacked_text(ev)}" + support,
                 "goal": f"< {limit:.0f} s" + (", < 8 GB" if limit > 100 else ""),
                 "ok": wall < limit and (peak < 8192 or limit < 100),
