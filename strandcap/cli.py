@@ -798,6 +798,51 @@ def _parse_patch(text: str):
     return tuple(v)
 
 
+def _parse_crop(text: str):
+    """``trace --crop``: ``("ball", (x, y, z, r))`` from ``'X Y Z R'``, or ``("labels", d)``
+    from ``'labels D'``."""
+    words = text.replace(",", " ").split()
+    if words and words[0].lower() == "labels":
+        v = _numbers(" ".join(words[1:])) if len(words) == 2 else []
+        if len(v) != 1 or not math.isfinite(v[0]) or v[0] <= 0:
+            raise StrandcapError(f"--crop 'labels D' needs one distance D in mm above 0, got {text!r}")
+        return ("labels", v[0])
+    v = _numbers(text)
+    if len(v) != 4 or not all(math.isfinite(x) for x in v) or v[3] <= 0:
+        raise StrandcapError(f"--crop must be 'X Y Z R' in mm with R above 0, or 'labels D', got {text!r}")
+    return ("ball", tuple(v))
+
+
+def _cropped(g, gaussians: Path, head, mesh: Path, region: str, spec):
+    """``trace --crop``: the Gaussians of ``g`` inside the crop ``spec`` (:func:`_parse_crop`),
+    or one sentence when none is."""
+    import numpy as np
+
+    from strandcap.core import HAIR_REGIONS
+    from strandcap.geometry.hair_regions import face_hair_codes
+    from strandcap.stages.grounding import GROUNDING_REGIONS
+    from strandcap.stages.tracing.crop import ball_mask, near_region_mask, region_faces
+
+    kind, value = spec
+    if kind == "ball":
+        keep = ball_mask(g.means, value[:3], value[3])
+        where = f"within {value[3]:g} mm of ({value[0]:g}, {value[1]:g}, {value[2]:g})"
+    else:
+        regions = GROUNDING_REGIONS if region == "auto" else (region,)
+        if not region_faces(head, regions).any():
+            codes = {int(c) for c in np.unique(face_hair_codes(head)) if c}
+            has = ", ".join(HAIR_REGIONS[c] for c in sorted(codes)) or "no hair region"
+            raise StrandcapError(
+                f"{mesh}: --crop labels needs faces labelled {' or '.join(regions)}; its labels name {has}"
+            )
+        keep = near_region_mask(g.means, head, regions, value)
+        where = f"within {value:g} mm of the faces labelled {' or '.join(regions)}"
+    if not keep.any():
+        raise StrandcapError(f"{gaussians}: no Gaussian lies {where} (--crop)")
+    log.info("crop: %d of %d Gaussians lie %s", int(keep.sum()), len(g), where)
+    return g.subset(keep)
+
+
 def _parse_vector(text: str, what: str):
     v = _numbers(text)
     if len(v) != 3 or not all(map(lambda x: x == x and abs(x) != float("inf"), v)) or not any(v):
@@ -843,6 +888,14 @@ def trace_cmd(
             "by direction and one by region or root status."
         ),
     ] = None,
+    crop: Annotated[
+        str | None,
+        typer.Option(
+            help="Trace only part of the Gaussians: 'X Y Z R' keeps those within R mm of (X, Y, Z) "
+            "in the mesh's frame and mm; 'labels D' those within D mm of the faces the mesh labels "
+            "with --region (any hair region with --region auto)."
+        ),
+    ] = None,
 ):
     """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
     import dataclasses
@@ -878,6 +931,7 @@ def trace_cmd(
             _check_picture_path(preview, overwrite)
         unit_mm = parse_unit_mm(unit)
         g_vec = _parse_vector(gravity, "--gravity") if gravity else None
+        crop_spec = _parse_crop(crop) if crop is not None else None
         evidence = None
         if mesh.is_dir():
             from strandcap.io import CaptureOptions, load_capture
@@ -901,6 +955,9 @@ def trace_cmd(
         g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm))
         if len(g) == 0:
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
+        read_count = len(g)
+        if crop_spec is not None:
+            g = _cropped(g, gaussians, head, mesh, region, crop_spec)
         tcfg, gcfg = _trace_config(region, set_ or ())
         steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
@@ -947,6 +1004,8 @@ def trace_cmd(
             else {r: dataclasses.asdict(c.trace_config()) for r, c in tcfg.presets_by_region().items()},
             "grounding": dataclasses.asdict(gcfg) if ground else None,
             "gaussians": len(g),
+            "gaussians_read": read_count,
+            "crop": crop,
             "strands": s.n_strands,
             "grounded": int(np.sum(s.grounded)),
             "timings_s": timings,

@@ -22,9 +22,9 @@ log = logging.getLogger(__name__)
 
 #: Stages II+III's peak resident memory, bytes: ``TRACE_BASE_BYTES + TRACE_BYTES_PER_POINT x
 #: split points``. Measured with ``/usr/bin/time -v strandcap trace`` on stage-I-like beards
-#: (2026-12-25): 0.68M points 0.43 GB, 2.04M 0.84 GB, 4.49M 1.41 GB; the 4.2M-Gaussian long
-#: beard (about 19M points) peaks at 4.9 GB. The slope there is 260-300 bytes a point; 300 and
-#: the intercept keep the estimate at or above every measured peak.
+#: (2026-12-25, GB = 2^30 bytes): 0.68M points 0.42 GB, 2.04M 0.82 GB, 4.49M 1.37 GB; the
+#: 4.2M-Gaussian long beard (18.9M points) 4.86 GB. The slope is 240-300 bytes a point; 300
+#: and the intercept keep the estimate 6-15% above every measured peak.
 TRACE_BASE_BYTES = 300 * 2**20
 TRACE_BYTES_PER_POINT = 300
 #: warn when the estimate passes this share of what the process may use; refuse past 1 / share
@@ -98,8 +98,8 @@ def check_memory(need_bytes: float, what: str, ceiling_bytes: int | None = None)
     if need_bytes > REFUSE_RATIO * ceiling:
         raise MemoryLimitError(
             f"{what} would need about {need_bytes / gb:.1f} GB and this machine leaves "
-            f"{ceiling / gb:.2g} GB: crop the Gaussians to the hair (or trace one region at a "
-            "time), or set STRANDCAP_MEMORY_CHECK=off to try anyway"
+            f"{ceiling / gb:.2g} GB: crop the Gaussians to the hair (`trace --crop`) or trace "
+            "one region at a time, or set STRANDCAP_MEMORY_CHECK=off to try anyway"
         )
     if need_bytes > WARN_SHARE * ceiling:
         log.warning(

@@ -285,6 +285,38 @@ def test_trace_too_large_for_the_memory_left_is_refused_before_it_starts(eyebrow
     assert r.returncode == 0 and out.exists(), r.stderr
 
 
+def test_trace_crops_the_gaussians_to_a_ball_or_the_regions_faces(eyebrow_gaussians):
+    import json
+
+    from strandcap.io import read_gaussians
+
+    d = eyebrow_gaussians
+    g = read_gaussians(d / "gaussians.ply")
+    centre = g.means[np.argmax(g.means[:, 0])]  # the outer end of the brow
+    ball = " ".join(f"{v:.3f}" for v in centre) + " 15"
+    out = d / "crop.npz"
+    args = ("trace", d / "gaussians.ply", "--mesh", d / "head.obj", "--region", "eyebrow", "--out", out)
+    r = run(*args, "--crop", ball)
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((d / "crop.npz.json").read_text())
+    inside = int((np.linalg.norm(g.means - centre, axis=1) <= 15).sum())
+    assert rec["gaussians"] == inside < rec["gaussians_read"] == len(g) and rec["crop"] == ball
+    s = read_strands(out)
+    assert 0 < s.n_strands and np.all(np.linalg.norm(s.roots - centre, axis=1) < 25)
+    r = run(*args[:-1], d / "near.npz", "--crop", "labels 3")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((d / "near.npz.json").read_text())["gaussians"] > 0.8 * len(g)
+    for text, words in [
+        ("1 2 3", "--crop must be 'X Y Z R'"),
+        ("labels -1", "--crop 'labels D' needs one distance"),
+        ("900 0 0 5", "no Gaussian lies within 5 mm of (900, 0, 0)"),
+    ]:
+        r = run(*args[:-1], d / "bad.npz", "--crop", text)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not (d / "bad.npz").exists() and not (d / "bad.npz.json").exists()
+
+
 def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):
     from strandcap.core import HeadMesh
     from strandcap.io import read_mesh

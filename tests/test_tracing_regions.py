@@ -177,3 +177,26 @@ def test_auto_config_checks_and_records_every_region():
         and lash.radius_mm == by_region["eyelash"].trace.radius_mm
     )
     assert wide.for_region("beard").trace_config() == replace(by_region["beard"].trace, cylinder_mm=0.1)
+
+
+def test_crops_keep_a_ball_or_the_gaussians_near_a_regions_faces(monkeypatch):
+    from strandcap.stages.tracing import crop
+
+    pts = np.array([[-5.0, 0, 1.0], [-5.0, 0, 3.0], [5.0, 0, 1.0], [-0.5, 0, 1.0], [0.5, 3, 0.2]])
+    np.testing.assert_array_equal(crop.ball_mask(pts, (-5, 0, 0), 2.0), [True, False, False, False, False])
+    mesh = labelled_plane()  # x < 0 brow, x > 0 chin (beard)
+    near = crop.near_region_mask(pts, mesh, ("eyebrow",), 1.5)
+    # over the brow's half, 1 mm up: kept; 3 mm up: not; over the chin 1 mm up: not; 0.5 mm
+    # beside the brow's edge, 1 mm up: kept (1.12 mm away); 0.5 mm inside the chin, 0.2 mm up: kept
+    np.testing.assert_array_equal(near, [True, False, False, True, True])
+    np.testing.assert_array_equal(near, crop.near_region_mask_reference(pts, mesh, ("eyebrow",), 1.5))
+    both = crop.near_region_mask(pts, mesh, ("eyebrow", "beard"), 1.5)
+    np.testing.assert_array_equal(both, [True, False, True, True, True])
+    assert not crop.near_region_mask(pts, mesh, ("eyelash",), 1.5).any()
+    rng = np.random.default_rng(0)
+    many = rng.uniform(-12, 12, (300, 3))
+    monkeypatch.setattr(crop, "CHUNK", 64)  # batches give the same answer
+    np.testing.assert_array_equal(
+        crop.near_region_mask(many, mesh, ("eyebrow",), 2.0),
+        crop.near_region_mask_reference(many, mesh, ("eyebrow",), 2.0),
+    )
