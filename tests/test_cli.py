@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,6 +149,16 @@ def test_validate_reports_ok_and_problems(tmp_path):
     assert "2 problems found" in r.stderr
     r = run("info", tmp_path / "cap")
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+
+
+def refused_in_one_sentence(args, option: str, cases, out: Path) -> None:
+    """Each ``(value, words)`` of ``cases`` given to ``trace`` as ``option value`` (writing to
+    ``out``) fails with exit 1 and one sentence holding ``words``, and writes nothing."""
+    for value, words in cases:
+        r = run(*args, out, option, value)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not out.exists() and not Path(f"{out}.json").exists()
 
 
 @pytest.fixture(scope="module")
@@ -306,15 +317,12 @@ def test_trace_crops_the_gaussians_to_a_ball_or_the_regions_faces(eyebrow_gaussi
     r = run(*args[:-1], d / "near.npz", "--crop", "labels 3")
     assert r.returncode == 0, r.stderr
     assert json.loads((d / "near.npz.json").read_text())["gaussians"] > 0.8 * len(g)
-    for text, words in [
+    bad = [
         ("1 2 3", "--crop must be 'X Y Z R'"),
         ("labels -1", "--crop 'labels D' needs one distance"),
         ("900 0 0 5", "no Gaussian lies within 5 mm of (900, 0, 0)"),
-    ]:
-        r = run(*args[:-1], d / "bad.npz", "--crop", text)
-        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
-        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
-        assert not (d / "bad.npz").exists() and not (d / "bad.npz.json").exists()
+    ]
+    refused_in_one_sentence(args[:-1], "--crop", bad, d / "bad.npz")
 
 
 def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):
@@ -448,17 +456,14 @@ def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians)
     np.testing.assert_allclose(thin.widths[thin.offsets[1:] - 1], 0.015, rtol=1e-5)  # 30% at the tips
     r = run("info", d / "thin.npz")
     assert "widths mm: root median 0.05, tip median 0.015" in r.stdout, r.stdout
-    for bad, words in [
+    bad = [
         ("tracing.trace.cylinder=0.2", "unknown field 'cylinder'"),
         ("tracing.trace.cylinder_mm=wide", "not a valid float"),
         ("tracing.trace.cylinder_mm=-1", "tracing.trace.cylinder_mm"),
         ("grounding.widths.tip_share=1.5", "grounding.widths.tip_share"),
         ("grounding.widths.eyebrow_mm=0", "grounding.widths.eyebrow_mm"),
-    ]:
-        r = run(*args[:-1], d / "bad.npz", "--set", bad)
-        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
-        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
-        assert not (d / "bad.npz").exists() and not (d / "bad.npz.json").exists()
+    ]
+    refused_in_one_sentence(args[:-1], "--set", bad, d / "bad.npz")
 
 
 def test_orient_writes_maps_and_previews_per_view(tmp_path):
