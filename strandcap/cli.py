@@ -170,6 +170,42 @@ def convert(
     _guard(run)
 
 
+def _describe_gaussians(g) -> None:
+    """``info`` on Gaussians: extent, opacity, needle shape and what stage II's filter and
+    memory check make of them at the default filter (file units read as mm)."""
+    import numpy as np
+
+    from strandcap.resources import trace_peak_bytes
+    from strandcap.stages.tracing import FilterConfig
+    from strandcap.stages.tracing.filtering import effective_rank, filter_mask, needle_span_mm, split_counts
+
+    cfg = FilterConfig()
+    lo, hi = np.min(g.means, 0), np.max(g.means, 0)
+    span = needle_span_mm(g, cfg)
+    op = np.asarray(g.opacities, np.float64)
+
+    def xyz(v):
+        return "(" + ", ".join(f"{float(x):.4g}" for x in v) + ")"
+
+    typer.echo(
+        "  extent (file units): "
+        + " x ".join(f"{float(v):.4g}" for v in hi - lo)
+        + f" from {xyz(lo)} to {xyz(hi)}"
+    )
+    typer.echo(
+        f"  opacity: median {np.median(op):.3g}, {100 * np.mean(op > cfg.min_opacity):.1f}% above "
+        f"{cfg.min_opacity:g}; needles (effective rank < {cfg.max_erank:g}): "
+        f"{100 * np.mean(effective_rank(g.log_scales) < cfg.max_erank):.1f}%; "
+        f"span median {np.median(span):.3g}, longest {span.max():.3g}"
+    )
+    keep = filter_mask(g, cfg, None)
+    points = int(split_counts(g.subset(keep), cfg).sum()) if keep.any() else 0
+    typer.echo(
+        f"  stage II (mm, before the inside-mesh test): {int(keep.sum())} pass the filter, "
+        f"{points} split points, about {trace_peak_bytes(points) / 2**30:.2f} GB for stages II+III"
+    )
+
+
 @app.command()
 def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file or capture folder.")]):
     """Describe a strand/Gaussian/mesh file or a capture folder."""
@@ -190,6 +226,8 @@ def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file 
             kind = "mesh"
         obj = registry.read(kind, path)
         typer.echo(f"{path}: {obj}")
+        if kind == "gaussians" and len(obj):
+            _describe_gaussians(obj)
         if kind == "strands" and obj.n_strands:
             from strandcap.core.conventions import HAIR_REGIONS
 

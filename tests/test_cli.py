@@ -325,6 +325,21 @@ def test_trace_crops_the_gaussians_to_a_ball_or_the_regions_faces(eyebrow_gaussi
     refused_in_one_sentence(args[:-1], "--crop", bad, d / "bad.npz")
 
 
+def test_info_on_gaussians_says_what_stage_ii_makes_of_them(eyebrow_gaussians):
+    from strandcap.io import read_gaussians
+    from strandcap.stages.tracing import FilterConfig
+    from strandcap.stages.tracing.filtering import filter_mask, split_counts
+
+    d = eyebrow_gaussians
+    g = read_gaussians(d / "gaussians.ply")
+    r = run("info", d / "gaussians.ply")
+    assert r.returncode == 0, r.stderr
+    keep = filter_mask(g, FilterConfig())
+    points = int(split_counts(g.subset(keep), FilterConfig()).sum())
+    assert f"{int(keep.sum())} pass the filter, {points} split points" in r.stdout, r.stdout
+    assert "extent (file units)" in r.stdout and "needles (effective rank < 1.6)" in r.stdout
+
+
 def test_trace_on_a_mesh_without_uvs_warns_that_root_uv_is_empty(eyebrow_gaussians):
     from strandcap.core import HeadMesh
     from strandcap.io import read_mesh
