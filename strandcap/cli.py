@@ -1011,7 +1011,15 @@ def trace_cmd(
             if evidence is not None:
                 evidence.mesh_depths = [query.depth_map(cap.cameras, i) for i in range(len(cap.views))]
             try:
-                s = trace_gaussians(g, head, tcfg, query, on_step, evidence=evidence)
+                s = trace_gaussians(
+                    g,
+                    head,
+                    tcfg,
+                    query,
+                    on_step,
+                    evidence=evidence,
+                    on_progress=lambda name, text: bar.set_postfix_str(f"{name}: {text}"),
+                )
             except MemoryLimitError as e:
                 raise StrandcapError(f"{gaussians}: {e}") from None
             if ground:

@@ -116,7 +116,12 @@ class LoggedProgress:
         self.postfix = ", ".join(f"{k}={v}" for k, v in items.items())
 
     def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        """Set the line's tail; with ``refresh``, also log the line when ``interval`` s have
+        passed, so a long step that reports where it is (stitching's rounds) shows in logs."""
         self.postfix = str(s)
+        if refresh and self._clock() - self._last >= self.interval:
+            self._last = self._clock()
+            self._log()
 
     def close(self) -> None:
         if self._closed:

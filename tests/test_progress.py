@@ -46,6 +46,24 @@ def test_progress_logs_lines_where_stderr_is_no_terminal(monkeypatch):
         logger.removeHandler(seen)
 
 
+def test_a_long_step_that_says_where_it_is_shows_in_the_log(monkeypatch):
+    monkeypatch.setenv("STRANDCAP_PROGRESS", "log")
+    logger, seen = _listen()
+    try:
+        clock = [0.0]
+        bar = progress(total=9, desc="stage II+III", unit="step", delay=0.0)
+        bar._clock = lambda: clock[0]
+        bar._start = bar._last = 0.0
+        bar.set_postfix_str("stitch: round 1")  # before the interval: no line
+        clock[0] = 31.0
+        bar.set_postfix_str("stitch: round 2")
+        bar.set_postfix_str("stitch: round 3", refresh=False)
+        assert seen.lines == ["stage II+III: 0/9 step (0%), stitch: round 2"]
+        bar.close()
+    finally:
+        logger.removeHandler(seen)
+
+
 def test_progress_draws_a_bar_when_asked(monkeypatch):
     from tqdm.auto import tqdm
 

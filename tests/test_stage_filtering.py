@@ -208,3 +208,12 @@ def test_trace_gaussians_reports_the_same_seven_steps_with_or_without_step_zero(
         ]
         assert seen[1][1].startswith("skipped") and seen[-1][1] == "skipped: one region (eyebrow)"
         assert s.n_strands >= 1
+    # within the long steps: mean-shift's later iterations and each stitching round
+    within = []
+    trace_gaussians(g, cfg=TracingConfig(region="eyebrow"), on_progress=lambda n, t: within.append((n, t)))
+    iterations = TracingConfig(region="eyebrow").mean_shift_config().iterations
+    assert [t for n, t in within if n == "mean-shift"] == [
+        f"iteration {k} of {iterations}" for k in range(2, iterations + 1)
+    ]
+    rounds = [t for n, t in within if n == "stitch"]
+    assert rounds and rounds[0].startswith("round 1: ") and rounds[-1].endswith(" strands")

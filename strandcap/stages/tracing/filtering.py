@@ -252,17 +252,20 @@ def _mean_shift_step(
                 out_d[i, 0], out_d[i, 1], out_d[i, 2] = sdx / nd, sdy / nd, sdz / nd
 
 
-def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig) -> OrientedPoints:
+def mean_shift(op: OrientedPoints, cfg: MeanShiftConfig, on_iteration=None) -> OrientedPoints:
     """Opacity-weighted mean-shift of the oriented points (paper eqs. 4-5), ``cfg.iterations``
-    Jacobi iterations (neighbours from the previous iteration)."""
+    Jacobi iterations (neighbours from the previous iteration). ``on_iteration(text)``, when
+    given, hears each finished iteration (for progress displays)."""
     pts = np.ascontiguousarray(op.points, np.float64)
     dirs = np.ascontiguousarray(op.dirs, np.float64)
     lam = cfg.opacity_exponent if cfg.opacity_weighting else 0.0
     alpha_w = np.ascontiguousarray(op.opacity, np.float64) ** lam
     table = angular_kernel_table(np.radians(cfg.sigma_d_deg))
-    for _ in range(cfg.iterations):
+    for k in range(cfg.iterations):
         if not len(pts):
             break
+        if on_iteration is not None and k:
+            on_iteration(f"iteration {k + 1} of {cfg.iterations}")
         grid = PointGrid(pts, cfg.radius_mm)
         order = grid.order
         out_p, out_d = np.empty_like(pts), np.empty_like(dirs)

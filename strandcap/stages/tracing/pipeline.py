@@ -320,6 +320,7 @@ def trace_gaussians(
     query=None,
     on_step: StepCallback | None = None,
     evidence: OrientationEvidence | None = None,
+    on_progress: Callable[[str, str], None] | None = None,
 ) -> Strands:
     """Strands (ungrounded, arbitrary point order) from stage-I Gaussians (mm).
 
@@ -333,6 +334,8 @@ def trace_gaussians(
         evidence: orientation maps and cameras for step II.0 (skipped when None, when
             ``cfg.reorient.enabled`` is False, or at footprints of at most
             ``cfg.reorient.min_footprint_mm``).
+        on_progress: called within the long steps with the step's name and where it is
+            (mean-shift's iterations, stitching's rounds), for progress displays.
     """
     cfg = cfg or TracingConfig()
     auto = cfg.region == "auto"
@@ -368,7 +371,7 @@ def trace_gaussians(
     else:  # reported all the same, so that progress counts the same steps in every run
         why = "off (tracing.reorient.enabled=false)" if not cfg.reorient.enabled else "no orientation maps"
         done("reorient", f"skipped: {why}" if len(kept) else "skipped: no Gaussians kept")
-    s = _trace_kept(kept, axes, cfg, done)
+    s = _trace_kept(kept, axes, cfg, done, on_progress)
     if auto:
         s, summary = _retrace_by_region(kept, axes, s, cfg, mesh, query)
         done("regions", summary)
@@ -377,21 +380,23 @@ def trace_gaussians(
     return s
 
 
-def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None) -> Strands:
+def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None, on_progress=None) -> Strands:
     """Split -> mean-shift -> trace -> stitch of filtered Gaussians (``axes``: ``(N, 3)`` or
-    None), each step reported to ``done(name, summary)`` when given."""
+    None), each step reported to ``done(name, summary)`` and its progress within to
+    ``on_progress(name, text)`` when given."""
     report = done or (lambda name, summary: None)
+    tell = on_progress or (lambda name, text: None)
     n_points = int(split_counts(kept, cfg.filter).sum())
     check_memory(
         trace_peak_bytes(n_points), f"stages II+III on {len(kept)} Gaussians ({n_points} split points)"
     )
     pts = split_needles(kept, cfg.filter, axes)
     report("split", f"{len(pts)} points")
-    pts = mean_shift(pts, cfg.mean_shift_config())
+    pts = mean_shift(pts, cfg.mean_shift_config(), lambda text: tell("mean-shift", text))
     report("mean-shift", f"{len(pts)} points consolidated")
     s = trace(pts, cfg.trace_config())
     report("trace", f"{s.n_strands} strands")
-    s = stitch(s, cfg.stitch_config())
+    s = stitch(s, cfg.stitch_config(), lambda text: tell("stitch", text))
     report("stitch", f"{s.n_strands} strands")
     return s
 

@@ -1194,22 +1194,25 @@ def drop_isolated(s: Strands, cfg: StitchConfig) -> tuple[Strands, int]:
     return (s[~drop], int(drop.sum())) if drop.any() else (s, 0)
 
 
-def stitch(s: Strands, cfg: StitchConfig | None = None) -> Strands:
+def stitch(s: Strands, cfg: StitchConfig | None = None, on_round=None) -> Strands:
     """OverlapMerge(TipLink(JunctionCleanup(EnclosedPrune(strands)))), repeated until nothing
     changes or ``cfg.rounds`` rounds have run (paper: 30); then up to :data:`SWAP_PASSES`
-    crossing-swap passes and :func:`drop_isolated`."""
+    crossing-swap passes and :func:`drop_isolated`. ``on_round(text)``, when given, hears what
+    each round did (for progress displays)."""
     cfg = cfg or StitchConfig()
     # One search reach for the whole run, from the traced strands, whose segments the tracing
     # step sets; taken afresh at each call it grew with the longest link or join the rounds had
     # made anywhere (0.40 -> 0.53 mm over four rounds on a 1M-Gaussian beard), and so did the
     # cost of every later call (see ``enclosed_mm``).
     reach = _overlap_reach(s, cfg)
-    for _ in range(cfg.rounds):
+    for k in range(cfg.rounds):
         s, pruned = enclosed_prune(s, cfg, reach)
         s, _ = junction_cleanup(s, cfg)
         s, hooks = hook_join(s, cfg)
         s, links = tip_link_round(s, cfg)
         s, merges = overlap_merge(s, cfg, reach)
+        if on_round is not None:
+            on_round(f"round {k + 1}: {links} links, {merges} merged, {pruned} pruned, {s.n_strands} strands")
         # re-paired junctions do not extend the rounds: on the dense beard counting them added
         # a fourth round (+20% time) that changed F1 / SC by nothing; hook joins, like links,
         # leave new ends that the next round may join
