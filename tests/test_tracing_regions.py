@@ -126,9 +126,20 @@ def test_auto_traces_each_region_with_its_preset():
     q = MeshQuery(mesh)
     brow, beard = hairs(-7.0), hairs(4.0)
     g = gaussians_from_strands(Strands.concatenate([brow, beard]), None, NOISE_FREE, seed=0)
-    seen = []
-    s = trace_gaussians(g, mesh, TracingConfig(region="auto"), q, lambda n, sec, what: seen.append((n, what)))
+    seen, within = [], []
+    s = trace_gaussians(
+        g,
+        mesh,
+        TracingConfig(region="auto"),
+        q,
+        lambda n, sec, what: seen.append((n, what)),
+        on_progress=lambda n, text: within.append((n, text)),
+    )
     assert seen[-1][0] == "regions" and "eyebrow" in seen[-1][1]
+    # the brow's retrace tells its steps and their rounds under "regions"
+    retrace = [text for n, text in within if n == "regions"]
+    assert any(t.startswith("eyebrow: stitch: round 1: ") for t in retrace), retrace
+    assert any(t.startswith("eyebrow: split: ") for t in retrace), retrace
     on_left = s.roots[:, 0] < 0
     assert s.n_strands == 6 and on_left.sum() == 3
     assert np.all(s.region[on_left] == region_code("eyebrow"))

@@ -373,7 +373,7 @@ def trace_gaussians(
         done("reorient", f"skipped: {why}" if len(kept) else "skipped: no Gaussians kept")
     s = _trace_kept(kept, axes, cfg, done, on_progress)
     if auto:
-        s, summary = _retrace_by_region(kept, axes, s, cfg, mesh, query)
+        s, summary = _retrace_by_region(kept, axes, s, cfg, mesh, query, on_progress)
         done("regions", summary)
     else:
         done("regions", f"skipped: one region ({cfg.region})")
@@ -401,12 +401,15 @@ def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None, on_progr
     return s
 
 
-def _retrace_by_region(kept: GaussianSet, axes, s: Strands, cfg: TracingConfig, mesh, query):
+def _retrace_by_region(
+    kept: GaussianSet, axes, s: Strands, cfg: TracingConfig, mesh, query, on_progress=None
+):
     """``region="auto"``: ``s`` was traced with the fallback region's preset. Each strand takes
     its region from the mesh labels, each Gaussian the region of its nearest strand, and the
     Gaussians of every region whose steps differ from the fallback's are traced again with
     that region's (regions that trace alike are traced together). Returns the strands, each
-    with its region code (``Strands.region``), and a summary."""
+    with its region code (``Strands.region``), and a summary. ``on_progress(name, text)``
+    hears each retrace's steps as ``("regions", "eyebrow: stitch: round 1: ...")``."""
     codes = strand_region_codes(s, mesh, query)
     fallback = cfg._steps_in_force(FALLBACK_REGION)
     groups: dict[str, list[str]] = {}
@@ -426,7 +429,14 @@ def _retrace_by_region(kept: GaussianSet, axes, s: Strands, cfg: TracingConfig, 
             if steps == fallback or not pick.any():
                 continue
             sub_axes = None if axes is None else axes[pick]
-            part = _trace_kept(kept.subset(pick), sub_axes, cfg.for_region(regions[0]))
+            name = "/".join(regions)
+
+            def tell(step, text, name=name):
+                if on_progress is not None:
+                    on_progress("regions", f"{name}: {step}: {text}")
+
+            # its steps' summaries and their progress within both go to on_progress
+            part = _trace_kept(kept.subset(pick), sub_axes, cfg.for_region(regions[0]), tell, tell)
             if len(regions) == 1:
                 part_codes = np.full(part.n_strands, region_code(regions[0]), np.int8)
             else:
