@@ -76,16 +76,15 @@ def _why_no_strands(path, g, head, query, unit_mm: float, filter_cfg=None) -> st
     import numpy as np
 
     if filter_cfg is not None:
-        from strandcap.stages.tracing.filtering import effective_rank, filter_mask, needle_span_mm
+        from strandcap.stages.tracing.filtering import filter_mask, filter_test_words, filter_tests
 
-        if not filter_mask(g, filter_cfg, None).any():
-            c = filter_cfg
-            fails = (
-                (g.opacities <= c.min_opacity, f"opacity {c.min_opacity:g} or less"),
-                (effective_rank(g.log_scales) >= c.max_erank, f"effective rank {c.max_erank:g} or more"),
-                (needle_span_mm(g, c) > c.max_needle_mm, f"longer than {c.max_needle_mm:g} mm"),
+        fails = filter_tests(g, filter_cfg)
+        if not filter_mask(g, filter_cfg, None, fails).any():
+            why = ", ".join(
+                f"{int(m.sum())} {filter_test_words(test, filter_cfg)}"
+                for test, m in fails.items()
+                if m.any()
             )
-            why = ", ".join(f"{int(m.sum())} {text}" for m, text in fails if m.any())
             return (
                 f"{path}: no strands could be traced; none of its {len(g)} Gaussians passes stage "
                 f"II's filter ({why}; read at --unit {unit_mm:g} mm per unit)"
@@ -177,12 +176,13 @@ def _describe_gaussians(g) -> None:
 
     from strandcap.resources import trace_peak_bytes
     from strandcap.stages.tracing import FilterConfig
-    from strandcap.stages.tracing.filtering import effective_rank, filter_mask, needle_span_mm, split_counts
+    from strandcap.stages.tracing.filtering import filter_mask, filter_tests, needle_span_mm, split_counts
 
     cfg = FilterConfig()
     lo, hi = np.min(g.means, 0), np.max(g.means, 0)
     span = needle_span_mm(g, cfg)
     op = np.asarray(g.opacities, np.float64)
+    fails = filter_tests(g, cfg)
 
     def xyz(v):
         return "(" + ", ".join(f"{float(x):.4g}" for x in v) + ")"
@@ -193,12 +193,12 @@ def _describe_gaussians(g) -> None:
         + f" from {xyz(lo)} to {xyz(hi)}"
     )
     typer.echo(
-        f"  opacity: median {np.median(op):.3g}, {100 * np.mean(op > cfg.min_opacity):.1f}% above "
+        f"  opacity: median {np.median(op):.3g}, {100 * np.mean(~fails['opacity']):.1f}% above "
         f"{cfg.min_opacity:g}; needles (effective rank < {cfg.max_erank:g}): "
-        f"{100 * np.mean(effective_rank(g.log_scales) < cfg.max_erank):.1f}%; "
+        f"{100 * np.mean(~fails['rank']):.1f}%; "
         f"span median {np.median(span):.3g}, longest {span.max():.3g}"
     )
-    keep = filter_mask(g, cfg, None)
+    keep = filter_mask(g, cfg, None, fails)
     points = int(split_counts(g.subset(keep), cfg).sum()) if keep.any() else 0
     typer.echo(
         f"  stage II (mm, before the inside-mesh test): {int(keep.sum())} pass the filter, "

@@ -119,8 +119,9 @@ class LoggedProgress:
         """Set the line's tail; with ``refresh``, also log the line when ``interval`` s have
         passed, so a long step that reports where it is (stitching's rounds) shows in logs."""
         self.postfix = str(s)
-        if refresh and self._clock() - self._last >= self.interval:
-            self._last = self._clock()
+        now = self._clock()
+        if refresh and now - self._last >= self.interval:
+            self._last = now
             self._log()
 
     def close(self) -> None:

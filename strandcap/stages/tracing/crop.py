@@ -33,17 +33,22 @@ def region_faces(mesh: HeadMesh, regions) -> np.ndarray:
     return np.isin(codes, [region_code(r) for r in regions])
 
 
+def _labelled_part(mesh: HeadMesh, regions) -> HeadMesh | None:
+    """The faces of ``mesh`` labelled with one of ``regions``, as a mesh; None when none is."""
+    faces = region_faces(mesh, regions)
+    return HeadMesh(mesh.vertices, mesh.faces[faces]) if faces.any() else None
+
+
 def near_region_mask(means: np.ndarray, mesh: HeadMesh, regions, reach_mm: float) -> np.ndarray:
     """``(N,)`` bool: which centres ``means (N, 3)`` mm lie within ``reach_mm`` of a face of
     ``mesh`` labelled with one of ``regions`` (an exact closest-point query on those faces).
     All False when no face carries such a label."""
     from strandcap.geometry import MeshQuery
 
-    faces = region_faces(mesh, regions)
+    part = _labelled_part(mesh, regions)
     keep = np.zeros(len(means), bool)
-    if not faces.any() or not len(means):
+    if part is None or not len(means):
         return keep
-    part = HeadMesh(mesh.vertices, mesh.faces[faces])
     query = MeshQuery(part)
     pts = np.asarray(means, np.float64)
     for lo in range(0, len(pts), CHUNK):
@@ -56,10 +61,9 @@ def near_region_mask_reference(means: np.ndarray, mesh: HeadMesh, regions, reach
     (:func:`strandcap.geometry.mesh_query.closest_points_reference`), for tests on small sets."""
     from strandcap.geometry.mesh_query import closest_points_reference
 
-    faces = region_faces(mesh, regions)
-    if not faces.any() or not len(means):
+    part = _labelled_part(mesh, regions)
+    if part is None or not len(means):
         return np.zeros(len(means), bool)
-    part = HeadMesh(mesh.vertices, mesh.faces[faces])
     pts = np.asarray(means, np.float64)
     closest = closest_points_reference(part, pts)[0]
     return np.linalg.norm(closest - pts, axis=1) <= reach_mm

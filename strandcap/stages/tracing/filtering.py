@@ -103,10 +103,30 @@ def needle_span_mm(g: GaussianSet, cfg: FilterConfig) -> np.ndarray:
     return 2.0 * cfg.split_extent_sigma * np.exp(g.log_scales.max(1).astype(np.float64))
 
 
-def filter_mask(g: GaussianSet, cfg: FilterConfig, mesh_query=None) -> np.ndarray:
-    """Which Gaussians survive filtering: ``(N,)`` bool."""
-    keep = (g.opacities > cfg.min_opacity) & (effective_rank(g.log_scales) < cfg.max_erank)
-    keep &= needle_span_mm(g, cfg) <= cfg.max_needle_mm
+def filter_tests(g: GaussianSet, cfg: FilterConfig) -> dict[str, np.ndarray]:
+    """The Gaussians each of filtering's shape tests drops: ``(N,)`` bool per test, keyed
+    ``"opacity"``, ``"rank"`` and ``"length"`` (:func:`filter_test_words` names them)."""
+    return {
+        "opacity": g.opacities <= cfg.min_opacity,
+        "rank": effective_rank(g.log_scales) >= cfg.max_erank,
+        "length": needle_span_mm(g, cfg) > cfg.max_needle_mm,
+    }
+
+
+def filter_test_words(test: str, cfg: FilterConfig) -> str:
+    """What failing :func:`filter_tests`' ``test`` means, for messages ("opacity 0.05 or less")."""
+    return {
+        "opacity": f"opacity {cfg.min_opacity:g} or less",
+        "rank": f"effective rank {cfg.max_erank:g} or more",
+        "length": f"longer than {cfg.max_needle_mm:g} mm",
+    }[test]
+
+
+def filter_mask(g: GaussianSet, cfg: FilterConfig, mesh_query=None, fails=None) -> np.ndarray:
+    """Which Gaussians survive filtering: ``(N,)`` bool. ``fails``: :func:`filter_tests` of
+    ``g``, when already computed."""
+    fails = filter_tests(g, cfg) if fails is None else fails
+    keep = ~np.logical_or.reduce(list(fails.values()))
     if cfg.remove_inside_mesh and mesh_query is not None and keep.any():
         idx = np.flatnonzero(keep)
         keep[idx[mesh_query.contains(g.means[idx])]] = False

@@ -27,8 +27,8 @@ from strandcap.stages.tracing.filtering import (
     FilterConfig,
     MeanShiftConfig,
     filter_mask,
+    filter_tests,
     mean_shift,
-    needle_span_mm,
     split_counts,
     split_needles,
 )
@@ -355,8 +355,9 @@ def trace_gaussians(
             on_step(name, now - t, summary)
         t = now
 
-    keep = filter_mask(g, cfg.filter, query)
-    too_long = int((needle_span_mm(g, cfg.filter) > cfg.filter.max_needle_mm).sum())
+    fails = filter_tests(g, cfg.filter)
+    keep = filter_mask(g, cfg.filter, query, fails)
+    too_long = int(fails["length"].sum())
     also = f"; {too_long} longer than {cfg.filter.max_needle_mm:g} mm dropped" if too_long else ""
     done("filter", f"{int(keep.sum())} of {len(g)} Gaussians kept{also}")
     kept = g.subset(keep)
