@@ -112,7 +112,7 @@ def main() -> None:
         default=[],
         metavar="FIELD=VALUE",
         help="also run the production arm with this TracingConfig field changed, e.g. "
-        "stitch.link_lateral_mm=0 (repeatable; each is its own arm)",
+        "stitch.link_lateral_mm=0 (repeatable; each is its own arm; ';' joins several in one)",
     )
     ap.add_argument(
         "--also",
@@ -181,7 +181,8 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         ("footprint-adapted, directions from the maps", full, evidence, g_full),
     ]
     for change in a.arm:
-        arms.append((f"production with {change}", apply_overrides(full, [change]), evidence, g_full))
+        changed = apply_overrides(full, [c for c in change.split(";") if c.strip()])
+        arms.append((f"production with {change}", changed, evidence, g_full))
     if a.ablations:
         rp = dataclasses.replace
         tr = full.trace_config()
