@@ -107,19 +107,16 @@ def _setup(groom: str, seeds: list[int]) -> None:
 def _run(job: tuple[int, str, str]) -> dict:
     """One trial on every groom: per-groom SC and F1 at the three thresholds and the extras."""
     trial, hair, change = job
-    from bench_tracing import _trace_config, evaluate, pipeline
+    from bench_tracing import _trace_config, scored_cases, shape_ratios
 
     skin, q, cases = _cases
     tracing, grounding = _trace_config(hair, [c for c in change.split(";") if c.strip()])
     sc, f1, extra = [], [], []
     t = time.perf_counter()
-    for gt, g in cases:
-        s, _ = pipeline(g, skin, q, hair, tracing=tracing, grounding=grounding)
-        ev = evaluate(s, gt, region=hair)
+    for gt, s, ev in scored_cases(cases, skin, q, hair, tracing, grounding):
         sc.append([x.sc for x in ev.scores])
         f1.append([x.f1 for x in ev.scores])
-        ratios = (s.n_strands / gt.n_strands, ev.total_length_ratio)
-        extra.append((*ratios, ev.stacked_share, ev.gt_stacked_share))
+        extra.append(shape_ratios(s, gt, ev))
     return {
         "trial": trial,
         "change": change,

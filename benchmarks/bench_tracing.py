@@ -158,6 +158,19 @@ def pipeline(g, skin, q, hair, tracing=None, grounding=None, traced: dict | None
     return s, steps
 
 
+def scored_cases(cases, skin, q, hair, tracing=None, grounding=None):
+    """For each ``(gt, g)`` of ``cases``: ``(gt, strands, evaluation)``, the strands stages II+III
+    trace from ``g`` with these configs (None: the region's presets) scored against ``gt``."""
+    for gt, g in cases:
+        s, _ = pipeline(g, skin, q, hair, tracing=tracing, grounding=grounding)
+        yield gt, s, evaluate(s, gt, region=hair)
+
+
+def shape_ratios(s, gt, ev) -> tuple[float, float, float, float]:
+    """Strand count and length against the GT's, and the stacked share of each."""
+    return s.n_strands / gt.n_strands, ev.total_length_ratio, ev.stacked_share, ev.gt_stacked_share
+
+
 def quality_row(
     groom, skin, q, noise: StageILikeConfig | None = None, count: int | None = None, label="", **style
 ):
@@ -284,22 +297,11 @@ def arm_rows(
     for label, (tracing, grounding) in arms:
         sc, f1, extra, lost = [], [], [], {}
         t = time.perf_counter()
-        for gt, g in cases:
-            s, _ = pipeline(g, skin, q, hair, tracing=tracing, grounding=grounding)
-            ev = evaluate(s, gt, region=hair)
+        for gt, s, ev in scored_cases(cases, skin, q, hair, tracing, grounding):
             sc.append([x.sc for x in ev.scores])
             f1.append([x.f1 for x in ev.scores])
             twice = doubling(s, gt)
-            extra.append(
-                (
-                    s.n_strands / gt.n_strands,
-                    ev.total_length_ratio,
-                    ev.stacked_share,
-                    ev.gt_stacked_share,
-                    twice.covered,
-                    twice.doubled,
-                )
-            )
+            extra.append((*shape_ratios(s, gt, ev), twice.covered, twice.doubled))
             loosest = [(ev.scores[-1].distance_mm, ev.scores[-1].angle_deg)]
             for k, v in sc_breakdown(s, gt, thresholds=loosest)[0].loss.items():
                 lost[k] = lost.get(k, 0.0) + v / n
