@@ -169,6 +169,97 @@ def convert(
     _guard(run)
 
 
+def _joined_strands(parts, paths):
+    """``Strands.concatenate`` of ``parts``, keeping per-point widths where only some parts have
+    them (the others get the width the USD writer would give them) and saying what is dropped."""
+    import numpy as np
+
+    from strandcap.core import Strands
+    from strandcap.io.usd import DEFAULT_WIDTH_MM
+
+    lacking = [p for p, s in zip(paths, parts, strict=True) if s.widths is None]
+    if lacking and len(lacking) < len(parts):
+        log.info("%s: no widths; its strands get %.2f mm in the merged groom", lacking[0], DEFAULT_WIDTH_MM)
+        parts = [
+            s if s.widths is not None else s.replace(widths=np.full(s.n_points, DEFAULT_WIDTH_MM, np.float32))
+            for s in parts
+        ]
+    no_colors = [p for p, s in zip(paths, parts, strict=True) if s.colors is None]
+    if no_colors and len(no_colors) < len(parts):
+        log.warning("%s: no colours, so the merged groom has none", no_colors[0])
+    return Strands.concatenate(parts)
+
+
+@app.command()
+def merge(
+    inputs: Annotated[
+        list[Path],
+        typer.Argument(help="Two or more strand files (or 3DGS .ply/.npz Gaussian files) to join."),
+    ],
+    out: Annotated[Path, typer.Option(help="Output file; format chosen by extension.")],
+    in_unit: Annotated[
+        str | None, typer.Option(help="Input unit for unitless formats (mm per unit or m/cm/mm).")
+    ] = None,
+    mesh: Annotated[Path | None, typer.Option(help="Head mesh to embed (USD output).")] = None,
+    mesh_unit: Annotated[str, typer.Option(help="Unit of --mesh.")] = "mm",
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Join strand files into one groom (each strand keeps its region, root and widths: e.g.
+    lashes, brows and beard traced apart), or Gaussian files into one set (e.g. stage I run per
+    region, for `trace --region auto`)."""
+    from strandcap.core import GaussianSet
+    from strandcap.core.conventions import parse_unit_mm
+    from strandcap.io import registry
+
+    def run():
+        if len(inputs) < 2:
+            raise StrandcapError("merge: give two or more input files (convert copies one)")
+        if out.exists() and not overwrite:
+            raise StrandcapError(f"{out}: already exists (pass --overwrite to replace it)")
+        if out.resolve() in {p.resolve() for p in inputs}:
+            raise StrandcapError(f"{out}: is also an input; write the merge to a new file")
+        for p in inputs:
+            if not p.is_file():
+                why = "is a folder, not a file" if p.is_dir() else "file not found"
+                raise StrandcapError(f"{p}: {why}")
+        kinds = [_kind_of(p) for p in inputs]
+        first = inputs[0]
+        for p, k in zip(inputs, kinds, strict=True):
+            if k == "mesh":
+                raise StrandcapError(f"{p}: holds a mesh; merge joins strand files or Gaussian files")
+            if k != kinds[0]:
+                raise StrandcapError(
+                    f"{p}: holds {k}, but {first} holds {kinds[0]}; merge joins files of one kind"
+                )
+        kind = kinds[0]
+        wfmt = registry.format_for(out, kind, "write")
+        unit = parse_unit_mm(in_unit) if in_unit else None
+        parts = []
+        for p in inputs:
+            rfmt = registry.format_for(p, kind, "read")
+            parts.append(registry.guarded_read(p, rfmt.reader, **_with_unit(rfmt.reader, unit)))
+        if kind == "gaussians":
+            for p, g in zip(inputs, parts, strict=True):
+                if g.sh_degree != parts[0].sh_degree:
+                    raise StrandcapError(
+                        f"{p}: spherical harmonics of degree {g.sh_degree}, but {first} has degree "
+                        f"{parts[0].sh_degree}; merge joins Gaussians of one degree"
+                    )
+            joined = GaussianSet.concatenate(parts)
+        else:
+            joined = _joined_strands(parts, inputs)
+        opts = {}
+        if mesh is not None:
+            if "mesh" not in inspect.signature(wfmt.writer).parameters:
+                raise StrandcapError(f"{out}: format {wfmt.name} cannot hold a head mesh")
+            opts["mesh"] = registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))
+        t = time.perf_counter()
+        wfmt.writer(joined, out, **opts)
+        log.info("merged %d files into %s (%s) in %.2f s", len(inputs), out, joined, time.perf_counter() - t)
+
+    _guard(run)
+
+
 def _describe_gaussians(g) -> None:
     """``info`` on Gaussians: extent, opacity, needle shape and what stage II's filter and
     memory check make of them at the default filter (file units read as mm)."""

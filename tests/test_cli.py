@@ -71,6 +71,52 @@ def test_convert_between_formats_with_units_and_mesh(tmp_path):
     assert f"roots: {int(s.grounded.sum())} on the skin, {int(s.grounded.sum())} with a UV" in r.stdout
 
 
+def test_merge_joins_grooms_and_gaussian_sets_and_refuses_in_one_sentence(tmp_path):
+    from strandcap.core import GaussianSet, Strands
+    from strandcap.io import read_gaussians, write_gaussians
+
+    a, b = random_strands(12, seed=1), random_strands(7, seed=2, attributes=False)
+    write_strands(a, tmp_path / "a.usdc")
+    write_strands(b, tmp_path / "b.npz")
+    r = run("merge", tmp_path / "a.usdc", tmp_path / "b.npz", "--out", tmp_path / "ab.npz")
+    assert r.returncode == 0, r.stderr
+    ab = read_strands(tmp_path / "ab.npz")
+    assert ab.n_strands == 19
+    np.testing.assert_allclose(ab.points, np.concatenate([a.points, b.points]), atol=1e-5)
+    np.testing.assert_array_equal(ab.region[:12], a.region)
+    np.testing.assert_array_equal(ab.root_face[:12], a.root_face)
+    # b has no widths: its strands take the USD writer's default instead of a's being dropped
+    np.testing.assert_allclose(ab.widths[: a.n_points], a.widths, atol=1e-6)
+    assert np.all(ab.widths[a.n_points :] == np.float32(0.08))
+    assert Strands.concatenate([a, b]).widths is None
+    # Gaussians: two sets in one, in order
+    g = GaussianSet(
+        np.arange(12, dtype=np.float32).reshape(4, 3), np.zeros((4, 3)), [[1, 0, 0, 0]] * 4, np.zeros(4)
+    )
+    write_gaussians(g, tmp_path / "g.ply")
+    write_gaussians(g.subset(np.arange(2)), tmp_path / "h.npz")
+    r = run("merge", tmp_path / "g.ply", tmp_path / "h.npz", "--out", tmp_path / "gh.ply")
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_allclose(
+        read_gaussians(tmp_path / "gh.ply").means, np.concatenate([g.means, g.means[:2]])
+    )
+    out = tmp_path / "x.usdc"
+    for args, words in [
+        ((tmp_path / "a.usdc",), "two or more"),
+        ((tmp_path / "a.usdc", tmp_path / "g.ply"), "merge joins files of one kind"),
+        ((tmp_path / "a.usdc", tmp_path / "missing.npz"), "missing.npz: file not found"),
+        (
+            (tmp_path / "a.usdc", tmp_path / "b.npz", "--out", tmp_path / "a.usdc", "--overwrite"),
+            "is also an input",
+        ),
+        ((tmp_path / "a.usdc", tmp_path / "b.npz", "--out", tmp_path / "ab.npz"), "already exists"),
+    ]:
+        r = run("merge", *args, *(() if "--out" in args else ("--out", out)))
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not out.exists()
+
+
 def test_bad_input_is_one_sentence_without_traceback_and_no_output(tmp_path):
     (tmp_path / "bad.hair").write_bytes(b"HAIX" + b"\0" * 200)
     r = run("convert", tmp_path / "bad.hair", tmp_path / "out.usdc")
