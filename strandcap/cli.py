@@ -125,6 +125,18 @@ def _loss_picture(pred, gt, mesh: Path, threshold, path: Path, record: dict) -> 
     record["preview"] = str(path)
 
 
+def _head_mesh_option(wfmt, dst: Path, mesh: Path | None, mesh_unit: str) -> dict:
+    """The writer option that embeds the head mesh file ``mesh`` in ``dst`` (none for None)."""
+    if mesh is None:
+        return {}
+    from strandcap.core.conventions import parse_unit_mm
+    from strandcap.io import registry
+
+    if "mesh" not in inspect.signature(wfmt.writer).parameters:
+        raise StrandcapError(f"{dst}: format {wfmt.name} cannot hold a head mesh")
+    return {"mesh": registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))}
+
+
 def _with_unit(fn, unit):
     if unit is None:
         return {}
@@ -157,11 +169,7 @@ def convert(
         iu = parse_unit_mm(in_unit) if in_unit else None
         ou = parse_unit_mm(out_unit) if out_unit else None
         obj = registry.guarded_read(src, rfmt.reader, **_with_unit(rfmt.reader, iu))
-        opts = _with_unit(wfmt.writer, ou)
-        if mesh is not None:
-            if "mesh" not in inspect.signature(wfmt.writer).parameters:
-                raise StrandcapError(f"{dst}: format {wfmt.name} cannot hold a head mesh")
-            opts["mesh"] = registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))
+        opts = {**_with_unit(wfmt.writer, ou), **_head_mesh_option(wfmt, dst, mesh, mesh_unit)}
         t = time.perf_counter()
         wfmt.writer(obj, dst, **opts)
         log.info("wrote %s (%s) in %.2f s", dst, obj, time.perf_counter() - t)
@@ -233,6 +241,7 @@ def merge(
                 )
         kind = kinds[0]
         wfmt = registry.format_for(out, kind, "write")
+        opts = _head_mesh_option(wfmt, out, mesh, mesh_unit)
         unit = parse_unit_mm(in_unit) if in_unit else None
         parts = []
         for p in inputs:
@@ -248,11 +257,6 @@ def merge(
             joined = GaussianSet.concatenate(parts)
         else:
             joined = _joined_strands(parts, inputs)
-        opts = {}
-        if mesh is not None:
-            if "mesh" not in inspect.signature(wfmt.writer).parameters:
-                raise StrandcapError(f"{out}: format {wfmt.name} cannot hold a head mesh")
-            opts["mesh"] = registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))
         t = time.perf_counter()
         wfmt.writer(joined, out, **opts)
         log.info("merged %d files into %s (%s) in %.2f s", len(inputs), out, joined, time.perf_counter() - t)
