@@ -6,6 +6,7 @@ import dataclasses
 import inspect
 import logging
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -137,10 +138,21 @@ def _head_mesh_option(wfmt, dst: Path, mesh: Path | None, mesh_unit: str) -> dic
     return {"mesh": registry.read_mesh(mesh, unit_mm=parse_unit_mm(mesh_unit))}
 
 
-def _with_unit(fn, unit):
-    if unit is None:
-        return {}
-    return {"unit_mm": unit} if "unit_mm" in inspect.signature(fn).parameters else {}
+def _with_unit(fn, unit, drop_invalid: bool = False):
+    """The reader/writer options ``fn`` takes: ``unit_mm`` where given, ``drop_invalid`` (the
+    Gaussian readers') where set."""
+    params = inspect.signature(fn).parameters
+    opts = {"unit_mm": unit} if unit is not None and "unit_mm" in params else {}
+    if drop_invalid and "drop_invalid" in params:
+        opts["drop_invalid"] = True
+    return opts
+
+
+#: the option that lets a Gaussian file with a few broken Gaussians be read
+DROP_INVALID_HELP = (
+    "Leave out Gaussians with NaN or infinite values or zero-length rotations (a warning counts "
+    "them) instead of refusing the file."
+)
 
 
 @app.command()
@@ -154,6 +166,7 @@ def convert(
     mesh: Annotated[Path | None, typer.Option(help="Head mesh to embed (USD output).")] = None,
     mesh_unit: Annotated[str, typer.Option(help="Unit of --mesh.")] = "mm",
     overwrite: Annotated[bool, typer.Option(help="Replace DST if it exists.")] = False,
+    drop_invalid: Annotated[bool, typer.Option(help=DROP_INVALID_HELP)] = False,
 ):
     """Convert strands between .npz .usd/.usda/.usdc .hair .data .ply .obj (or Gaussians
     between 3DGS .ply and .npz)."""
@@ -168,7 +181,7 @@ def convert(
         wfmt = registry.format_for(dst, kind, "write")
         iu = parse_unit_mm(in_unit) if in_unit else None
         ou = parse_unit_mm(out_unit) if out_unit else None
-        obj = registry.guarded_read(src, rfmt.reader, **_with_unit(rfmt.reader, iu))
+        obj = registry.guarded_read(src, rfmt.reader, **_with_unit(rfmt.reader, iu, drop_invalid))
         opts = {**_with_unit(wfmt.writer, ou), **_head_mesh_option(wfmt, dst, mesh, mesh_unit)}
         t = time.perf_counter()
         wfmt.writer(obj, dst, **opts)
@@ -211,6 +224,7 @@ def merge(
     mesh: Annotated[Path | None, typer.Option(help="Head mesh to embed (USD output).")] = None,
     mesh_unit: Annotated[str, typer.Option(help="Unit of --mesh.")] = "mm",
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+    drop_invalid: Annotated[bool, typer.Option(help=DROP_INVALID_HELP)] = False,
 ):
     """Join strand files into one groom (each strand keeps its region, root and widths: e.g.
     lashes, brows and beard traced apart), or Gaussian files into one set (e.g. stage I run per
@@ -246,7 +260,7 @@ def merge(
         parts = []
         for p in inputs:
             rfmt = registry.format_for(p, kind, "read")
-            parts.append(registry.guarded_read(p, rfmt.reader, **_with_unit(rfmt.reader, unit)))
+            parts.append(registry.guarded_read(p, rfmt.reader, **_with_unit(rfmt.reader, unit, drop_invalid)))
         if kind == "gaussians":
             for p, g in zip(inputs, parts, strict=True):
                 if g.sh_degree != parts[0].sh_degree:
@@ -1029,6 +1043,7 @@ def trace_cmd(
             "with --region (any hair region with --region auto)."
         ),
     ] = None,
+    drop_invalid: Annotated[bool, typer.Option(help=DROP_INVALID_HELP)] = False,
 ):
     """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
     import dataclasses
@@ -1085,7 +1100,7 @@ def trace_cmd(
         if region == "auto" and (head.face_regions is None or not head.region_names):
             raise StrandcapError(f"{mesh}: --region auto needs a head mesh with region labels")
         rfmt = registry.format_for(gaussians, "gaussians", "read")
-        g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm))
+        g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm, drop_invalid))
         if len(g) == 0:
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
         read_count = len(g)
@@ -1360,6 +1375,11 @@ def _guard(fn) -> None:
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         raise typer.Exit(130) from None
+    except BrokenPipeError:
+        # the reader of our stdout went away (`strandcap info F | head`): stop quietly, as
+        # shell tools do, and keep Python from reporting the failed flush at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise typer.Exit(141) from None
     except Exception as exc:
         if _DEBUG["on"]:
             raise

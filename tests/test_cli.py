@@ -117,6 +117,35 @@ def test_merge_joins_grooms_and_gaussian_sets_and_refuses_in_one_sentence(tmp_pa
         assert not out.exists()
 
 
+def test_convert_drops_broken_gaussians_on_request_and_a_closed_pipe_is_quiet(tmp_path):
+    from strandcap.core import GaussianSet
+    from strandcap.io import read_gaussians, write_gaussians
+
+    g = GaussianSet(np.zeros((5, 3)), np.zeros((5, 3)), [[1, 0, 0, 0]] * 5, np.zeros(5))
+    g.means[3, 1] = np.inf
+    write_gaussians(g, tmp_path / "g.ply")
+    r = run("convert", tmp_path / "g.ply", tmp_path / "h.npz")
+    assert r.returncode == 1 and "1 of 5 Gaussians" in r.stderr and "--drop-invalid" in r.stderr, r.stderr
+    assert not (tmp_path / "h.npz").exists()
+    r = run("convert", tmp_path / "g.ply", tmp_path / "h.npz", "--drop-invalid")
+    assert r.returncode == 0 and "left out" in r.stderr, r.stderr
+    assert len(read_gaussians(tmp_path / "h.npz")) == 4
+    # `strandcap info F | head`: the reader of stdout has gone before anything is written
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        p = subprocess.run(
+            [sys.executable, "-m", "strandcap.cli", "info", str(tmp_path / "h.npz")],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write_end)
+    assert p.returncode == 141 and p.stderr == "", p.stderr
+
+
 def test_bad_input_is_one_sentence_without_traceback_and_no_output(tmp_path):
     (tmp_path / "bad.hair").write_bytes(b"HAIX" + b"\0" * 200)
     r = run("convert", tmp_path / "bad.hair", tmp_path / "out.usdc")

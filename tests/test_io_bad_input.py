@@ -242,3 +242,28 @@ def test_write_to_full_disk_is_reported_and_cleaned(tmp_path, monkeypatch):
         write_mesh(uv_sphere(n_lat=4, n_lon=4), tmp_path / "m.obj")
     one_sentence(e.value, tmp_path / "m.obj")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("ext", [".ply", ".npz"])
+def test_broken_gaussians_are_counted_or_left_out_on_request(tmp_path, ext, caplog):
+    p = tmp_path / f"g{ext}"
+    n = 6
+    means = np.arange(3 * n, dtype=np.float32).reshape(n, 3)
+    g = GaussianSet(means, np.zeros((n, 3)), [[1, 0, 0, 0]] * n, np.zeros(n), labels=np.arange(n))
+    g.means[1, 2] = np.nan  # a diverged training's rows, past the container's own check
+    g.log_scales[2, 0] = np.inf
+    g.quats[4] = 0.0
+    write_gaussians(g, p)
+    with pytest.raises(FormatError, match="3 of 6 Gaussians hold non-finite values") as e:
+        read_gaussians(p)
+    one_sentence(e.value, p)
+    assert "--drop-invalid" in str(e.value)
+    with caplog.at_level("WARNING"):
+        kept = read_gaussians(p, drop_invalid=True)
+    assert len(kept) == 3 and "3 of 6 Gaussians" in caplog.text
+    np.testing.assert_array_equal(kept.labels, [0, 3, 5])
+    np.testing.assert_allclose(kept.means, means[[0, 3, 5]])
+    g.opacity_logits[:] = -np.inf  # nothing left to read
+    write_gaussians(g, p)
+    with pytest.raises(FormatError, match="6 of 6"):
+        read_gaussians(p, drop_invalid=True)

@@ -54,9 +54,13 @@ def write_gaussians_npz(g: GaussianSet, path, compress: bool = False) -> None:
     write_bytes_atomic(path, buf.getbuffer())
 
 
-def read_gaussians_npz(path) -> GaussianSet:
+def read_gaussians_npz(path, drop_invalid: bool = False) -> GaussianSet:
+    """Read a native Gaussian ``.npz``; invalid Gaussians as in ``strandcap.io.gaussians_ply``."""
+    from strandcap.io.gaussians_ply import screened_gaussians
+
     d = _load(path, GAUSSIANS_TAG, ("means", "log_scales", "quats", "opacity_logits", "sh"))
-    return GaussianSet(d["means"], d["log_scales"], d["quats"], d["opacity_logits"], d["sh"], d.get("labels"))
+    rows = (d["means"], d["log_scales"], d["quats"], d["opacity_logits"], d["sh"], d.get("labels"))
+    return screened_gaussians(path, drop_invalid, *rows)
 
 
 register(
