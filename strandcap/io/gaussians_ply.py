@@ -70,7 +70,7 @@ def screened_gaussians(path, drop_invalid: bool, means, log_scales, quats, opaci
         what = f"{int(bad.sum())} of {n} Gaussians hold non-finite values (NaN or inf)"
         what += " or zero-length rotations"
         if not drop_invalid or bad.all():
-            hint = "" if bad.all() else " (--drop-invalid reads the others)"
+            hint = "" if bad.all() else "; trace, convert and merge read the others with --drop-invalid"
             raise FormatError(path, what + hint)
         log.warning("%s: %s; left out", path, what)
         keep = ~bad
