@@ -1161,6 +1161,7 @@ def trace_cmd(
             "grounding": dataclasses.asdict(gcfg) if ground else None,
             "gaussians": len(g),
             "gaussians_read": read_count,
+            "drop_invalid": drop_invalid,
             "crop": crop,
             "strands": s.n_strands,
             "grounded": int(np.sum(s.grounded)),

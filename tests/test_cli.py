@@ -387,6 +387,7 @@ def test_trace_crops_the_gaussians_to_a_ball_or_the_regions_faces(eyebrow_gaussi
     rec = json.loads((d / "crop.npz.json").read_text())
     inside = int((np.linalg.norm(g.means - centre, axis=1) <= 15).sum())
     assert rec["gaussians"] == inside < rec["gaussians_read"] == len(g) and rec["crop"] == ball
+    assert rec["drop_invalid"] is False
     s = read_strands(out)
     assert 0 < s.n_strands and np.all(np.linalg.norm(s.roots - centre, axis=1) < 25)
     r = run(*args[:-1], d / "near.npz", "--crop", "labels 3")
