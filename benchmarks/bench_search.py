@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_search.py eyebrow --trials 100 --seeds 5:10 --change-share 0.12
     .venv/bin/python benchmarks/bench_search.py eyebrow --seeds 10:22 --check 'CHANGES'
+    .venv/bin/python benchmarks/bench_search.py long_beard --count 5000 --seeds 1:3 --trials 40
 
 Every earlier preset change was measured one lever at a time (``bench_tracing.py arms``). This
 samples many levers at once: each trial changes each parameter of :data:`SPACE` with probability
@@ -82,6 +83,27 @@ SPACE = {
         "stitch.hook_mm": [0.0, 0.2, 0.3],
         "smooth.sigma_mm": [0.15, 0.25, 0.35],
     },
+    "long_beard": {
+        "mean_shift.sigma_p_mm": [0.03, 0.05, 0.08],
+        "mean_shift.sigma_d_deg": [5.0, 8.0, 12.0],
+        "trace.radius_mm": [0.15, 0.2, 0.25],
+        "trace.angle_deg": [20.0, 25.0, 30.0],
+        "trace.cylinder_mm": [0.045, 0.06, 0.08],
+        "trace.parallel_deg": [10.0, 15.0, 20.0],
+        "trace.lateral_sigma_mm": [0.03, 0.05, 0.08],
+        "trace.angular_sigma_deg": [4.0, 6.0, 9.0],
+        "trace.max_shift_mm": [0.0, 0.1],
+        "trace.direction_inertia": [0.0, 0.3, 0.5],
+        "trace.min_strand_mm": [0.3, 0.6],
+        "stitch.link_mm": [2.0, 3.0, 4.0],
+        "stitch.angle_deg": [25.0, 30.0, 40.0],
+        "stitch.corner_deg": [0.0, 45.0],
+        "stitch.link_lateral_mm": [0.05, 0.1, 0.2],
+        "stitch.junction_gain_deg": [6.0, 8.0, 10.0],
+        "stitch.junction_ahead_mm": [0.0, 2.5],
+        "stitch.swap_mm": [0.06, 0.09],
+        "smooth.sigma_mm": [0.3, 0.6, 0.9],
+    },
 }
 #: a trial whose strands are longer than this times the GT's is not ranked
 MAX_LENGTH_RATIO = 1.10
@@ -91,15 +113,16 @@ F1_SLACK = 0.002
 _cases = None
 
 
-def _setup(groom: str, seeds: list[int]) -> None:
-    """Worker initialiser: the grooms and their stage-I-like Gaussians, made once per worker."""
+def _setup(groom: str, seeds: list[int], count: int | None = None) -> None:
+    """Worker initialiser: the grooms (``count`` hairs, default the style's) and their
+    stage-I-like Gaussians, made once per worker."""
     global _cases
     from bench_tracing import gaussians_from_strands, load_head, make_groom
 
     from strandcap.geometry import MeshQuery
 
     skin = load_head()
-    grooms = [(make_groom(groom, skin, seed=s), s) for s in seeds]
+    grooms = [(make_groom(groom, skin, seed=s, count=count), s) for s in seeds]
     pairs = [(gt, gaussians_from_strands(gt, skin, None, seed=s)) for gt, s in grooms]
     _cases = (skin, MeshQuery(skin), pairs)
 
@@ -127,12 +150,12 @@ def _run(job: tuple[int, str, str]) -> dict:
     }
 
 
-def _preset_values(hair: str) -> dict:
+def _preset_values(hair: str, space: dict) -> dict:
     from strandcap.stages.tracing import TracingConfig
 
     cfg = TracingConfig(region=hair).with_presets()
     out = {}
-    for key in SPACE[hair]:
+    for key in space:
         group, name = key.split(".")
         out[key] = getattr(getattr(cfg, group), name)
     return out
@@ -142,12 +165,12 @@ def _change_text(values: dict, preset: dict) -> str:
     return ";".join(f"tracing.{k}={v}" for k, v in values.items() if v != preset[k])
 
 
-def _mutate(rng, start: dict, hair: str, share: float) -> dict:
+def _mutate(rng, start: dict, space: dict, share: float) -> dict:
     out = dict(start)
-    keys = list(SPACE[hair])
+    keys = list(space)
     picked = [k for k in keys if rng.random() < share] or [keys[rng.integers(len(keys))]]
     for k in picked:
-        others = [v for v in SPACE[hair][k] if v != start[k]]
+        others = [v for v in space[k] if v != start[k]]
         out[k] = others[rng.integers(len(others))]
     return out
 
@@ -197,16 +220,21 @@ def main() -> None:
     ap.add_argument("--rng", type=int, default=0)
     ap.add_argument("--check", action="append", default=[], help="run these changes instead of searching")
     ap.add_argument("--top", type=int, default=8)
+    ap.add_argument("--count", type=int, default=None, help="hairs per groom (default: the style's)")
     a = ap.parse_args()
     import multiprocessing as mp
 
     lo, hi = (int(x) for x in a.seeds.split(":"))
     seeds = list(range(lo, hi))
-    hair = a.groom  # the two styles' hair types are their names
-    preset = _preset_values(hair)
+    from strandcap.synth.grooms import STYLES
+
+    hair = STYLES[a.groom].hair_type
+    space = SPACE[a.groom]
+    preset = _preset_values(hair, space)
     rng = np.random.default_rng(a.rng)
     t0 = time.perf_counter()
-    with mp.get_context("fork").Pool(a.workers, initializer=_setup, initargs=(a.groom, seeds)) as pool:
+    setup = (a.groom, seeds, a.count)
+    with mp.get_context("fork").Pool(a.workers, initializer=_setup, initargs=setup) as pool:
         if a.check:
             results = pool.map(_run, [(i, hair, c) for i, c in enumerate([""] + a.check)])
         else:
@@ -219,7 +247,7 @@ def main() -> None:
                 start = preset if trial < a.trials // 2 else best
                 batch = []
                 for _ in range(a.workers):
-                    values = _mutate(rng, start, hair, a.change_share)
+                    values = _mutate(rng, start, space, a.change_share)
                     batch.append(((trial, hair, _change_text(values, preset)), values))
                     trial += 1
                 for (_job, values), r in zip(batch, pool.map(_run, [b[0] for b in batch]), strict=True):
