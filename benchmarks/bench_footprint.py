@@ -20,6 +20,11 @@ in turn, and ends with each arm's mean F1 / SC over the runs: one real capture's
 hair of 500 is 0.002 of SC) is as large as most arms' effects, so compare arms over several
 (e.g. ``strandcap demo --seed 0/1/2``).
 
+``--generator default`` (or ``calibrated``) also runs every arm on the stage-I-like generator's
+Gaussians for the same ground truth, and each input's first row says what stage II gets (needles,
+opacity, distance from the hairs). Preset changes are searched on the generator
+(``bench_search.py``); this says whether the generator predicts what one does on real output.
+
 ``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
 the maps' directions), on this real stage I output rather than on generated Gaussians: no
 opacity weighting (mean-shift and tracing), no crossing-aware suppression, and the region's
@@ -39,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from bench_tracing import CALIBRATED, DENSE  # noqa: E402
 from common import report  # noqa: E402
 
 from strandcap.config_overrides import apply_overrides  # noqa: E402
@@ -49,13 +55,42 @@ from strandcap.pipeline import stage_one_support  # noqa: E402
 from strandcap.stages.grounding import GroundingConfig, ground  # noqa: E402
 from strandcap.stages.orientation import load_orientations  # noqa: E402
 from strandcap.stages.tracing import (  # noqa: E402
+    FilterConfig,
     OrientationEvidence,
     TracingConfig,
     adapt_to_footprint,
+    filter_mask,
     footprint_mm_per_px,
     smooth_after_grounding,
     trace_gaussians,
 )
+from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands  # noqa: E402
+
+#: ``--generator`` inputs: the stage-I-like generator's defaults, those calibrated to
+#: strandcap's stage I's gaps and axis noise (``bench_tracing.CALIBRATED``), and to its needle
+#: density and opacity as well (``bench_tracing.DENSE``)
+GENERATORS = {
+    "default": StageILikeConfig(),
+    "calibrated": CALIBRATED,
+    "dense": DENSE,
+}
+
+
+def needle_summary(g, gt, q) -> str:
+    """What stage II gets: the needles left after filtering, their median opacity, and how
+    far their centres lie from the nearest GT hair (those within 0.1 mm)."""
+    from scipy.spatial import cKDTree
+
+    kept = g.subset(filter_mask(g, FilterConfig(), q))
+    d = cKDTree(gt.resample(spacing=0.01).points).query(kept.means.astype(np.float64))[0]
+    near = d < 0.1
+    hair_m = gt.arc_lengths().sum() / 1e3
+    return (
+        f"{len(kept.means):,} needles after filtering ({len(kept.means) / hair_m / 1e3:.1f} per mm of GT "
+        f"hair), opacity median {np.median(kept.opacities):.2f}; {100 * near.mean():.0f}% within 0.1 mm "
+        f"of a hair, those {1e3 * np.median(d[near]):.0f} um from it (median), "
+        f"{1e3 * np.percentile(d[near], 90):.0f} um (p90)"
+    )
 
 
 def chain_picture(s, gt, cap, q, region: str, path: Path) -> None:
@@ -122,6 +157,14 @@ def main() -> None:
         metavar=("RUN", "CAPTURE"),
         help="also run every arm on this stage I result (repeatable); ends with each arm's mean "
         "over the runs",
+    )
+    ap.add_argument(
+        "--generator",
+        action="append",
+        default=[],
+        choices=sorted(GENERATORS),
+        help="also run every arm on the stage-I-like generator's Gaussians for the same GT "
+        "(repeatable): does the generator predict what an arm does on real stage I output?",
     )
     ap.add_argument(
         "--chain-picture",
@@ -210,6 +253,24 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         elif a.region in ("beard", "mustache", "stubble"):
             g_abl = rp(g_full, beard=rp(g_full.beard, use_gravity=False))
             arms.append(("ablation: normal-only grounding", full, evidence, g_abl))
+    picture = chain_picture_path and (lambda s: chain_picture(s, gt, cap, q, a.region, chain_picture_path))
+    rows, scores = score_arms(g, gt, cap, q, f, arms, a.region, picture)
+    for noise_name in a.generator:
+        gen = gaussians_from_strands(gt, cap.mesh, GENERATORS[noise_name], seed=0)
+        label = f"generator ({noise_name}) on this GT: "
+        rows.append({"benchmark": label + "input", "value": needle_summary(gen, gt, q)})
+        gen_rows, _ = score_arms(gen, gt, cap, q, f, arms, a.region)
+        rows += [{**r, "benchmark": label + r["benchmark"]} for r in gen_rows]
+    rows.insert(0, {"benchmark": "stage I's Gaussians", "value": needle_summary(g, gt, q)})
+    bound = stage_one_support(g, gt, a.region, q, footprint_mm=f)
+    rows.append({"benchmark": "stage I's support bound", "value": bound.summary(), "record": bound.to_dict()})
+    return rows, scores, len(g), f
+
+
+def score_arms(g, gt, cap, q, f: float, arms, region: str, picture=None):
+    """Stages II+III of every arm ``(name, TracingConfig, evidence, GroundingConfig)`` on the
+    Gaussians ``g``, scored against ``gt``: the rows and each arm's F1 / SC [6] + doubling [2].
+    ``picture(strands)`` is called with the production arm's strands."""
     rows, scores = [], {}
     for name, cfg, ev_in, gcfg in arms:
         t = time.perf_counter()
@@ -217,9 +278,9 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
         s = ground(traced, cap.mesh, cap.gravity, gcfg, q)
         s = smooth_after_grounding(s, cfg)  # step II.4, as reconstruct runs it
         sec = time.perf_counter() - t
-        ev = evaluate(s, gt, region=a.region)
-        if chain_picture_path is not None and name == "footprint-adapted, directions from the maps":
-            chain_picture(s, gt, cap, q, a.region, chain_picture_path)
+        ev = evaluate(s, gt, region=region)
+        if picture is not None and name == "footprint-adapted, directions from the maps":
+            picture(s)
         dbl = doubling(s, gt, radius_mm=doubling_radius(f))
         scores[name] = [y for x in ev.scores for y in (x.f1, x.sc)] + [dbl.covered, dbl.doubled]
         cells = " ".join(f"{x.f1:.3f}/{x.sc:.3f}" for x in ev.scores)
@@ -236,9 +297,7 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
                 f"{100 * dbl.covered:.1f}% (twice {100 * dbl.doubled:.1f}%), {sec:.1f} s",
             }
         )
-    bound = stage_one_support(g, gt, a.region, q, footprint_mm=f)
-    rows.append({"benchmark": "stage I's support bound", "value": bound.summary(), "record": bound.to_dict()})
-    return rows, scores, len(g), f
+    return rows, scores
 
 
 if __name__ == "__main__":

@@ -212,7 +212,9 @@ def _row(r: dict, base: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(prog="bench_search.py")
-    ap.add_argument("groom", choices=sorted(SPACE))
+    from strandcap.synth.grooms import STYLES
+
+    ap.add_argument("groom", choices=sorted(STYLES), help="a synthetic style; a search needs one of SPACE's")
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--seeds", default="5:10", help="groom seeds, START:STOP")
     ap.add_argument("--workers", type=int, default=2)
@@ -226,10 +228,11 @@ def main() -> None:
 
     lo, hi = (int(x) for x in a.seeds.split(":"))
     seeds = list(range(lo, hi))
-    from strandcap.synth.grooms import STYLES
-
+    if not a.check and a.groom not in SPACE:
+        searchable = ", ".join(sorted(SPACE))
+        ap.error(f"no search space for {a.groom!r} (searchable: {searchable}); --check runs on any style")
     hair = STYLES[a.groom].hair_type
-    space = SPACE[a.groom]
+    space = SPACE.get(a.groom, {})
     preset = _preset_values(hair, space)
     rng = np.random.default_rng(a.rng)
     t0 = time.perf_counter()

@@ -107,12 +107,26 @@ UNRELIABLE_FRACTION = 0.5
 #: axis error of 6.1-6.6 deg (default: 3.4-3.6 deg). missing_fraction 0.01 gives 0.6-1.0% gaps;
 #: 7 deg of axis noise gives a median error of about 6 deg.
 CALIBRATED = replace(StageILikeConfig(), missing_fraction=0.01, direction_noise_deg=7.0)
+#: ... and as many needles, as faint, as strandcap's stage I leaves on a hair. On the 512-px
+#: beard patch (0.11 mm pixels) stage I left 12.6 needles per mm of hair after filtering, opacity
+#: median 0.09, 14 um from the hair (median); the generator 3.5 per mm, opacity 0.61, 26 um.
+#: There ``mean_shift.sigma_p_mm`` 0.05 -> 0.03 doubled hair on stage I's output (traced twice
+#: 10.9% -> 15.8%) but not on the generator's (4.5% -> 4.9%), nor on ``CALIBRATED`` (5.2% ->
+#: 6.8%); with these needles 5.5% -> 11.5% (``bench_footprint.py --generator``, forty-first
+#: session). Presets searched on the default generator should be checked here too.
+DENSE = replace(CALIBRATED, spacing_mm=0.08, opacity=(0.03, 0.3), position_noise_mm=0.015)
 
 
 #: the tightest threshold per region (distance, angle): where the chained share labels hairs
 THRESHOLDS_TIGHT = {hair: THRESHOLDS[hair][0] for hair in ("eyebrow", "eyelash", "beard", "mustache")}
 
-NOISE_NAMES = {id(NOISE_FREE): " (noise-free)", id(CALIBRATED): " (calibrated to stage I)"}
+NOISE_NAMES = {
+    id(NOISE_FREE): " (noise-free)",
+    id(CALIBRATED): " (calibrated to stage I)",
+    id(DENSE): " (stage I's needle density)",
+}
+#: ``arms --noise`` inputs
+NOISES = {"default": None, "calibrated": CALIBRATED, "dense": DENSE, "noise-free": NOISE_FREE}
 
 
 def fmt_scores(ev) -> str:
@@ -847,10 +861,10 @@ def main():
         ap.add_argument("groom", choices=sorted(STYLES))
         ap.add_argument("changes", nargs="*", help="one arm each: path=value[;path=value...]")
         ap.add_argument("--seeds", type=int, default=None, help="grooms (default: the paper's n)")
-        ap.add_argument("--noise", choices=("default", "calibrated", "noise-free"), default="default")
+        ap.add_argument("--noise", choices=sorted(NOISES), default="default")
         ap.add_argument("--count", type=int, default=None, help="hairs per groom (default: the style's)")
         a = ap.parse_args(what[1:])
-        noise = {"default": None, "calibrated": CALIBRATED, "noise-free": NOISE_FREE}[a.noise]
+        noise = NOISES[a.noise]
         skin = load_head()
         rows = arm_rows(skin, MeshQuery(skin), a.groom, a.changes, a.seeds, noise, a.count)
         rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
