@@ -3,6 +3,12 @@
     .venv/bin/python benchmarks/bench_search.py eyebrow --trials 100 --seeds 5:10 --change-share 0.12
     .venv/bin/python benchmarks/bench_search.py eyebrow --seeds 10:22 --check 'CHANGES'
     .venv/bin/python benchmarks/bench_search.py long_beard --count 5000 --seeds 1:3 --trials 40
+    .venv/bin/python benchmarks/bench_search.py eyebrow --noise dense --trials 40
+
+``--noise dense`` searches on Gaussians as dense and faint as strandcap's stage I leaves
+(``bench_tracing.DENSE``): on the default generator's the brow, lash and beard winners of the
+fortieth session did not hold on real stage I output, and ``DENSE`` predicted each of those
+verdicts (benchmarks/HISTORY.md, forty-first session).
 
 Every earlier preset change was measured one lever at a time (``bench_tracing.py arms``). This
 samples many levers at once: each trial changes each parameter of :data:`SPACE` with probability
@@ -15,8 +21,9 @@ generator and real stage I output (``bench_footprint.py``) says whether it holds
 
 The score is the mean SC at the region's loosest threshold, counted only where the strands do not
 buy it with duplicates: a trial whose stacked share exceeds both the GT's and the presets', whose
-length exceeds :data:`MAX_LENGTH_RATIO` times the GT's, or whose F1 at the tightest threshold falls more than
-:data:`F1_SLACK` below the preset's is marked and not ranked. Workers run one thread each.
+length exceeds both :data:`MAX_LENGTH_RATIO` times the GT's and the presets', or whose F1 at the
+tightest threshold falls more than :data:`F1_SLACK` below the preset's is marked and not ranked.
+Workers run one thread each.
 """
 
 from __future__ import annotations
@@ -105,7 +112,7 @@ SPACE = {
         "smooth.sigma_mm": [0.3, 0.6, 0.9],
     },
 }
-#: a trial whose strands are longer than this times the GT's is not ranked
+#: a trial whose strands are longer than this times the GT's, and longer than the presets', is not ranked
 MAX_LENGTH_RATIO = 1.10
 #: ... nor one whose mean F1 at the tightest threshold is this far below the preset's
 F1_SLACK = 0.002
@@ -113,17 +120,17 @@ F1_SLACK = 0.002
 _cases = None
 
 
-def _setup(groom: str, seeds: list[int], count: int | None = None) -> None:
+def _setup(groom: str, seeds: list[int], count: int | None = None, noise: str = "default") -> None:
     """Worker initialiser: the grooms (``count`` hairs, default the style's) and their
-    stage-I-like Gaussians, made once per worker."""
+    stage-I-like Gaussians (``bench_tracing.NOISES[noise]``), made once per worker."""
     global _cases
-    from bench_tracing import gaussians_from_strands, load_head, make_groom
+    from bench_tracing import NOISES, gaussians_from_strands, load_head, make_groom
 
     from strandcap.geometry import MeshQuery
 
     skin = load_head()
     grooms = [(make_groom(groom, skin, seed=s, count=count), s) for s in seeds]
-    pairs = [(gt, gaussians_from_strands(gt, skin, None, seed=s)) for gt, s in grooms]
+    pairs = [(gt, gaussians_from_strands(gt, skin, NOISES[noise], seed=s)) for gt, s in grooms]
     _cases = (skin, MeshQuery(skin), pairs)
 
 
@@ -180,8 +187,8 @@ def _admissible(r: dict, base: dict) -> str:
     _, length, stacked, gt_stacked = r["extra"]
     if stacked > max(gt_stacked, base["extra"][2]):
         return f"stacked {100 * stacked:.1f}% > GT {100 * gt_stacked:.1f}% and the presets'"
-    if length > MAX_LENGTH_RATIO:
-        return f"length {length:.3f}x"
+    if length > max(MAX_LENGTH_RATIO, base["extra"][1]):
+        return f"length {length:.3f}x > {MAX_LENGTH_RATIO}x and the presets'"
     if r["f1"][:, 0].mean() < base["f1"][:, 0].mean() - F1_SLACK:
         return "F1 at the tightest threshold down"
     return ""
@@ -223,6 +230,12 @@ def main() -> None:
     ap.add_argument("--check", action="append", default=[], help="run these changes instead of searching")
     ap.add_argument("--top", type=int, default=8)
     ap.add_argument("--count", type=int, default=None, help="hairs per groom (default: the style's)")
+    ap.add_argument(
+        "--noise",
+        default="default",
+        choices=("default", "calibrated", "dense", "noise-free"),
+        help="the generator's defects (bench_tracing.NOISES); dense: stage I's needle density and opacity",
+    )
     a = ap.parse_args()
     import multiprocessing as mp
 
@@ -236,7 +249,7 @@ def main() -> None:
     preset = _preset_values(hair, space)
     rng = np.random.default_rng(a.rng)
     t0 = time.perf_counter()
-    setup = (a.groom, seeds, a.count)
+    setup = (a.groom, seeds, a.count, a.noise)
     with mp.get_context("fork").Pool(a.workers, initializer=_setup, initargs=setup) as pool:
         if a.check:
             results = pool.map(_run, [(i, hair, c) for i, c in enumerate([""] + a.check)])
@@ -267,8 +280,10 @@ def main() -> None:
     base = results[0]
     ranked = sorted(results[1:], key=lambda r: (bool(_admissible(r, base)), -r["sc"][:, -1].mean()))
     rows = [_row(base, base)] + [_row(r, base) for r in (ranked if a.check else ranked[: a.top])]
-    rows.append({"benchmark": "wall", "value": f"{time.perf_counter() - t0:.0f} s, seeds {lo}-{hi - 1}"})
-    report(f"bench_search_{a.groom}" + ("_check" if a.check else ""), rows)
+    wall = f"{time.perf_counter() - t0:.0f} s, seeds {lo}-{hi - 1}, {a.noise} generator"
+    rows.append({"benchmark": "wall", "value": wall})
+    suffix = ("" if a.noise == "default" else "_" + a.noise.replace("-", "_")) + ("_check" if a.check else "")
+    report(f"bench_search_{a.groom}{suffix}", rows)
 
 
 if __name__ == "__main__":
