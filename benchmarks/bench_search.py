@@ -20,9 +20,10 @@ only ``--check`` on other seeds, ``bench_tracing.py arms`` on the subjects, the 
 generator and real stage I output (``bench_footprint.py``) says whether it holds.
 
 The score is the mean SC at the region's loosest threshold, counted only where the strands do not
-buy it with duplicates: a trial whose stacked share exceeds both the GT's and the presets', whose
-length exceeds both :data:`MAX_LENGTH_RATIO` times the GT's and the presets', or whose F1 at the
-tightest threshold falls more than :data:`F1_SLACK` below the preset's is marked and not ranked.
+buy it with duplicates: a trial whose stacked share exceeds both the GT's and the presets' (by
+more than :data:`STACKED_SLACK`), whose length exceeds both :data:`MAX_LENGTH_RATIO` times the
+GT's and the presets', or whose F1 at the tightest threshold falls more than :data:`F1_SLACK`
+below the preset's is marked and not ranked.
 Workers run one thread each.
 """
 
@@ -114,6 +115,9 @@ SPACE = {
 }
 #: a trial whose strands are longer than this times the GT's, and longer than the presets', is not ranked
 MAX_LENGTH_RATIO = 1.10
+#: ... nor one whose stacked share exceeds both the GT's and the presets' by more than this (a
+#: share; the presets' may exceed the GT's, as on ``--noise dense``, and move by 0.001 by chance)
+STACKED_SLACK = 0.002
 #: ... nor one whose mean F1 at the tightest threshold is this far below the preset's
 F1_SLACK = 0.002
 
@@ -185,7 +189,7 @@ def _mutate(rng, start: dict, space: dict, share: float) -> dict:
 def _admissible(r: dict, base: dict) -> str:
     """Why a trial is not ranked ('' when it is)."""
     _, length, stacked, gt_stacked = r["extra"]
-    if stacked > max(gt_stacked, base["extra"][2]):
+    if stacked > max(gt_stacked, base["extra"][2]) + STACKED_SLACK:
         return f"stacked {100 * stacked:.1f}% > GT {100 * gt_stacked:.1f}% and the presets'"
     if length > max(MAX_LENGTH_RATIO, base["extra"][1]):
         return f"length {length:.3f}x > {MAX_LENGTH_RATIO}x and the presets'"
