@@ -20,10 +20,11 @@ in turn, and ends with each arm's mean F1 / SC over the runs: one real capture's
 hair of 500 is 0.002 of SC) is as large as most arms' effects, so compare arms over several
 (e.g. ``strandcap demo --seed 0/1/2``).
 
-``--generator default`` (or ``calibrated``) also runs every arm on the stage-I-like generator's
-Gaussians for the same ground truth, and each input's first row says what stage II gets (needles,
-opacity, distance from the hairs). Preset changes are searched on the generator
-(``bench_search.py``); this says whether the generator predicts what one does on real output.
+``--generator dense`` (or ``default``, ``calibrated``, ``noise-free``: ``bench_tracing.NOISES``)
+also runs every arm on the stage-I-like generator's Gaussians for the same ground truth, and
+each input's first row says what stage II gets (needles, opacity, distance from the hairs).
+Preset changes are searched on the generator (``bench_search.py``); this says whether the
+generator predicts what one does on real output.
 
 ``--ablations`` adds the paper's stage II/III ablations to the production arm (adapted, with
 the maps' directions), on this real stage I output rather than on generated Gaussians: no
@@ -44,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_tracing import CALIBRATED, DENSE  # noqa: E402
+from bench_tracing import NOISES  # noqa: E402
 from common import report  # noqa: E402
 
 from strandcap.config_overrides import apply_overrides  # noqa: E402
@@ -64,16 +65,7 @@ from strandcap.stages.tracing import (  # noqa: E402
     smooth_after_grounding,
     trace_gaussians,
 )
-from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands  # noqa: E402
-
-#: ``--generator`` inputs: the stage-I-like generator's defaults, those calibrated to
-#: strandcap's stage I's gaps and axis noise (``bench_tracing.CALIBRATED``), and to its needle
-#: density and opacity as well (``bench_tracing.DENSE``)
-GENERATORS = {
-    "default": StageILikeConfig(),
-    "calibrated": CALIBRATED,
-    "dense": DENSE,
-}
+from strandcap.synth.gaussians import gaussians_from_strands  # noqa: E402
 
 
 def needle_summary(g, gt, q) -> str:
@@ -162,7 +154,7 @@ def main() -> None:
         "--generator",
         action="append",
         default=[],
-        choices=sorted(GENERATORS),
+        choices=sorted(NOISES),
         help="also run every arm on the stage-I-like generator's Gaussians for the same GT "
         "(repeatable): does the generator predict what an arm does on real stage I output?",
     )
@@ -256,7 +248,7 @@ def run_arms(run: Path, capture: Path, a, chain_picture_path: Path | None):
     picture = chain_picture_path and (lambda s: chain_picture(s, gt, cap, q, a.region, chain_picture_path))
     rows, scores = score_arms(g, gt, cap, q, f, arms, a.region, picture)
     for noise_name in a.generator:
-        gen = gaussians_from_strands(gt, cap.mesh, GENERATORS[noise_name], seed=0)
+        gen = gaussians_from_strands(gt, cap.mesh, NOISES[noise_name], seed=0)
         label = f"generator ({noise_name}) on this GT: "
         rows.append({"benchmark": label + "input", "value": needle_summary(gen, gt, q)})
         gen_rows, _ = score_arms(gen, gt, cap, q, f, arms, a.region)

@@ -223,6 +223,8 @@ def _row(r: dict, base: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(prog="bench_search.py")
+    from bench_tracing import NOISES
+
     from strandcap.synth.grooms import STYLES
 
     ap.add_argument("groom", choices=sorted(STYLES), help="a synthetic style; a search needs one of SPACE's")
@@ -237,7 +239,7 @@ def main() -> None:
     ap.add_argument(
         "--noise",
         default="default",
-        choices=("default", "calibrated", "dense", "noise-free"),
+        choices=sorted(NOISES),
         help="the generator's defects (bench_tracing.NOISES); dense: stage I's needle density and opacity",
     )
     a = ap.parse_args()
