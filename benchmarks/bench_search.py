@@ -223,7 +223,7 @@ def _row(r: dict, base: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(prog="bench_search.py")
-    from bench_tracing import NOISES
+    from bench_tracing import NOISES, noise_suffix
 
     from strandcap.synth.grooms import STYLES
 
@@ -288,7 +288,7 @@ def main() -> None:
     rows = [_row(base, base)] + [_row(r, base) for r in (ranked if a.check else ranked[: a.top])]
     wall = f"{time.perf_counter() - t0:.0f} s, seeds {lo}-{hi - 1}, {a.noise} generator"
     rows.append({"benchmark": "wall", "value": wall})
-    suffix = ("" if a.noise == "default" else "_" + a.noise.replace("-", "_")) + ("_check" if a.check else "")
+    suffix = noise_suffix(a.noise) + ("_check" if a.check else "")
     report(f"bench_search_{a.groom}{suffix}", rows)
 
 

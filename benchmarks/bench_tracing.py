@@ -129,6 +129,11 @@ NOISE_NAMES = {
 NOISES = {"default": None, "calibrated": CALIBRATED, "dense": DENSE, "noise-free": NOISE_FREE}
 
 
+def noise_suffix(noise: str) -> str:
+    """The results-file suffix for a :data:`NOISES` name ('' for the default generator)."""
+    return "" if noise == "default" else "_" + noise.replace("-", "_")
+
+
 def fmt_scores(ev) -> str:
     return " / ".join(f"{x.f1:.3f}, {x.sc:.3f}" for x in ev.scores)
 
@@ -868,7 +873,7 @@ def main():
         skin = load_head()
         rows = arm_rows(skin, MeshQuery(skin), a.groom, a.changes, a.seeds, noise, a.count)
         rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
-        suffix = "" if a.noise == "default" else "_" + a.noise.replace("-", "_")
+        suffix = noise_suffix(a.noise)
         report(f"bench_tracing_arms_{a.groom}{suffix}", rows)
         return
     parts = (

@@ -10,6 +10,7 @@ from strandcap.core import GaussianSet, Strands
 from strandcap.core.conventions import HAIR_REGIONS
 from strandcap.core.errors import FormatError
 from strandcap.io.atomic import write_bytes_atomic
+from strandcap.io.gaussian_rows import screened_gaussians
 from strandcap.io.registry import Format, register
 
 STRANDS_TAG = "strandcap.strands/1"
@@ -56,8 +57,6 @@ def write_gaussians_npz(g: GaussianSet, path, compress: bool = False) -> None:
 
 def read_gaussians_npz(path, drop_invalid: bool = False) -> GaussianSet:
     """Read a native Gaussian ``.npz``; invalid Gaussians as in ``strandcap.io.gaussians_ply``."""
-    from strandcap.io.gaussians_ply import screened_gaussians
-
     d = _load(path, GAUSSIANS_TAG, ("means", "log_scales", "quats", "opacity_logits", "sh"))
     rows = (d["means"], d["log_scales"], d["quats"], d["opacity_logits"], d["sh"], d.get("labels"))
     return screened_gaussians(path, drop_invalid, *rows)
