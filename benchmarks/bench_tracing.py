@@ -12,6 +12,8 @@
     .venv/bin/python benchmarks/bench_tracing.py face       # lashes, brows and a beard in one trace
     .venv/bin/python benchmarks/bench_tracing.py arms eyebrow tracing.trace.cylinder_mm=0.05 ...
                                                             # presets against changed ones, per groom
+    .venv/bin/python benchmarks/bench_tracing.py subjects scale --noise dense
+                                                            # quality, subjects, scale on DENSE
 
 Quality rows print F1 / SC / root accuracy at the paper's three thresholds next to the paper's
 "Ours" row, with the strands' count and total length against the ground truth's (duplicates of one
@@ -35,6 +37,9 @@ default groom generator, with hairs that slide along the skin (``slide=True``) a
 contact too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality
 rows over as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``:
 eyebrow 5, eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
+``--noise NAME`` (``NOISES``) runs the quality, subjects and scale rows on another generator; the
+scale rows then take as many hairs as give that generator ~1M and ~4.2M Gaussians (``DENSE``
+needs about a quarter of the default's).
 The face rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
 ``region="auto"`` (each region's Gaussians with its preset), against each region traced alone and
 against one preset (the beard's) for all. The arms rows (``arms GROOM [--seeds N] CHANGE ...``)
@@ -228,12 +233,14 @@ def counted_every_d(pred, gt, hair):
     return evaluate(pred, gt, region=hair, subdivisions=1).scores
 
 
-def subject_rows(skin, q):
+def subject_rows(skin, q, noise: StageILikeConfig | None = None):
     """The quality rows averaged over ``PAPER_SUBJECTS[hair]`` grooms (seeds 0..n-1, each a new
     groom and its stage-I-like Gaussians), as the paper's Table 2 averages F1 and SC over n
     subjects: the mean, the standard deviation over the grooms and the lowest groom per score,
     against the paper's row (goal met when the means reach it and the lowest root accuracy its
-    goal). Seeds vary hair placement, lengths and curl within one style, not the style itself."""
+    goal). Seeds vary hair placement, lengths and curl within one style, not the style itself.
+    ``noise``: the generator's defects (default its own; ``--noise dense`` for stage I's needle
+    density and opacity)."""
     rows = []
     for groom in ("eyebrow", "eyelash", "beard"):
         hair = STYLES[groom].hair_type
@@ -241,7 +248,7 @@ def subject_rows(skin, q):
         scores, roots, seconds, before = [], [], [], []
         for seed in range(n):
             gt = make_groom(groom, skin, seed=seed)
-            g = gaussians_from_strands(gt, skin, None, seed=seed)
+            g = gaussians_from_strands(gt, skin, noise, seed=seed)
             t = time.perf_counter()
             s, _ = pipeline(g, skin, q, hair)
             seconds.append(time.perf_counter() - t)
@@ -256,7 +263,8 @@ def subject_rows(skin, q):
         pairs = [(0, 1), (2, 3), (4, 5)]
         rows.append(
             {
-                "benchmark": f"{groom}, {n} grooms (the paper's n): stages II+III, "
+                "benchmark": f"{groom}{NOISE_NAMES.get(id(noise), '')}, {n} grooms (the paper's n): "
+                "stages II+III, "
                 f"{np.mean(seconds):.1f} s a groom",
                 "value": "mean F1, SC "
                 + " / ".join(f"{mean[i]:.4f}, {mean[j]:.4f}" for i, j in pairs)
@@ -789,25 +797,46 @@ finally:
 """
 
 
-def scale(skin):
+#: the scale rows' hair counts on the default generator (~1M and ~4.2M Gaussians)
+SCALE_COUNTS = {"beard": 26000, "long_beard": 33500}
+
+
+def scale_counts(skin, noise: StageILikeConfig | None) -> dict[str, int]:
+    """Hair counts that give ``noise``'s generator the scale rows' Gaussian counts: the default
+    counts scaled by Gaussians per hair on a 1,000-hair probe of each groom (a denser generator
+    needs fewer hairs for the same input size)."""
+    if noise is None:
+        return dict(SCALE_COUNTS)
+    counts = {}
+    for groom, count in SCALE_COUNTS.items():
+        gt = make_groom(groom, skin, seed=0, count=1000)
+        base = len(gaussians_from_strands(gt, skin, seed=0))
+        ratio = base / len(gaussians_from_strands(gt, skin, noise, seed=0))
+        counts[groom] = int(round(count * ratio, -2))
+    return counts
+
+
+def scale(skin, noise: StageILikeConfig | None = None):
     # the inputs (about 400 MB of .ply) go when the row is done
     with tempfile.TemporaryDirectory(prefix="strandcap-scale-") as tmp:
-        return _scale_rows(skin, Path(tmp))
+        return _scale_rows(skin, Path(tmp), noise)
 
 
-def _scale_rows(skin, work: Path):
+def _scale_rows(skin, work: Path, noise: StageILikeConfig | None = None):
     from strandcap.io import read_strands, write_gaussians, write_mesh
 
     rows = []
     q = MeshQuery(skin)
     write_mesh(skin, work / "head.obj")
+    counts = scale_counts(skin, noise)
+    name = NOISE_NAMES.get(id(noise), "")
     cases = [
-        ("beard ~1M", "beard", {"count": 26000}, 60.0),
-        ("long beard ~4.2M", "long_beard", {"count": 33500}, 300.0),
+        (f"beard ~1M{name}", "beard", {"count": counts["beard"]}, 60.0),
+        (f"long beard ~4.2M{name}", "long_beard", {"count": counts["long_beard"]}, 300.0),
     ]
     for label, groom, kw, limit in cases:
         gt = make_groom(groom, skin, seed=0, **kw)
-        g = gaussians_from_strands(gt, skin, seed=0)
+        g = gaussians_from_strands(gt, skin, noise, seed=0)
         write_gaussians(g, work / f"{groom}.ply")
         out = work / f"{groom}.usdc"
         cmd = [
@@ -888,6 +917,14 @@ def main():
         "subjects",
         "face",
     )
+    noise_name = "default"
+    if "--noise" in what:  # the generator for subjects, quality and scale (arms takes its own)
+        i = what.index("--noise")
+        noise_name = what[i + 1] if i + 1 < len(what) else ""
+        if noise_name not in NOISES:
+            raise SystemExit(f"bench_tracing.py: --noise takes one of {', '.join(NOISES)}")
+        what = what[:i] + what[i + 2 :]
+    noise = NOISES[noise_name]
     unknown = [w for w in what if w not in parts]
     if unknown:
         raise SystemExit(f"bench_tracing.py: unknown part {unknown[0]!r}; give any of {', '.join(parts)}")
@@ -895,11 +932,11 @@ def main():
     q = MeshQuery(skin)
     rows = []
     if "quality" in what:
-        rows += [quality_row(gm, skin, q) for gm in ("eyebrow", "eyelash", "beard")]
+        rows += [quality_row(gm, skin, q, noise) for gm in ("eyebrow", "eyelash", "beard")]
     if "ablations" in what:
         rows += ablations(skin, q)
     if "scale" in what:
-        rows += scale(skin)
+        rows += scale(skin, noise)
     if "ceiling" in what:
         rows += [quality_row(gm, skin, q, NOISE_FREE) for gm in ("eyebrow", "eyelash", "beard")]
         rows.append(quality_row("long_beard", skin, q, NOISE_FREE, count=5000))
@@ -916,11 +953,11 @@ def main():
     if "generators" in what:
         rows += generator_rows(skin, q)
     if "subjects" in what:
-        rows += subject_rows(skin, q)
+        rows += subject_rows(skin, q, noise)
     if "face" in what:
         rows += face_rows(skin, q)
     rows.append({"benchmark": "peak RSS (this process)", "value": f"{peak_rss_mb():.0f} MB"})
-    report("bench_tracing_" + "_".join(what), rows)
+    report("bench_tracing_" + "_".join(what) + noise_suffix(noise_name), rows)
 
 
 if __name__ == "__main__":

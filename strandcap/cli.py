@@ -67,7 +67,24 @@ def _kind_of(path: Path) -> str:
         except Exception:  # noqa: BLE001 - the reader reports the real problem
             tag = ""
         return "gaussians" if tag.startswith("strandcap.gaussians") else "strands"
+    if ext == ".obj" and path.is_file():
+        return "mesh" if _obj_has_faces(path) else "strands"
+    if ext in {".off", ".stl", ".glb", ".gltf"}:
+        return "mesh"
     return "strands"
+
+
+def _obj_has_faces(path: Path, chunk: int = 1 << 22) -> bool:
+    """Whether an OBJ file has a face ('f') record: a mesh, not polylines. Streams the file, so a
+    mesh whose vertices fill the first megabytes is still told apart."""
+    tail = b"\n"
+    with path.open("rb") as f:
+        while block := f.read(chunk):
+            data = tail + block
+            if b"\nf " in data or b"\nf\t" in data:
+                return True
+            tail = data[-1:]
+    return False
 
 
 def _why_no_strands(path, g, head, query, unit_mm: float, filter_cfg=None) -> str:
@@ -331,8 +348,6 @@ def info(path: Annotated[Path, typer.Argument(help="Strand, Gaussian, mesh file 
             )
             return
         kind = _kind_of(path)
-        if path.suffix.lower() == ".obj" and b"\nf " in path.open("rb").read(1 << 20):
-            kind = "mesh"
         obj = registry.read(kind, path)
         typer.echo(f"{path}: {obj}")
         if kind == "gaussians" and len(obj):

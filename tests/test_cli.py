@@ -100,11 +100,19 @@ def test_merge_joins_grooms_and_gaussian_sets_and_refuses_in_one_sentence(tmp_pa
     np.testing.assert_allclose(
         read_gaussians(tmp_path / "gh.ply").means, np.concatenate([g.means, g.means[:2]])
     )
+    # a mesh OBJ is told from a strand OBJ by its face records, wherever they start
+    write_mesh(uv_sphere(n_lat=6, n_lon=8), tmp_path / "head.obj")
+    write_strands(a, tmp_path / "a.obj")
+    from strandcap.cli import _obj_has_faces
+
+    assert _obj_has_faces(tmp_path / "head.obj", chunk=7)
+    assert not _obj_has_faces(tmp_path / "a.obj", chunk=7)
     out = tmp_path / "x.usdc"
     for args, words in [
         ((tmp_path / "a.usdc",), "two or more"),
         ((tmp_path / "a.usdc", tmp_path / "g.ply"), "merge joins files of one kind"),
         ((tmp_path / "a.usdc", tmp_path / "missing.npz"), "missing.npz: file not found"),
+        ((tmp_path / "a.usdc", tmp_path / "head.obj"), "head.obj: holds a mesh"),
         (
             (tmp_path / "a.usdc", tmp_path / "b.npz", "--out", tmp_path / "a.usdc", "--overwrite"),
             "is also an input",
