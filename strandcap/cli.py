@@ -1095,6 +1095,12 @@ def trace_cmd(
         unit_mm = parse_unit_mm(unit)
         g_vec = _parse_vector(gravity, "--gravity") if gravity else None
         crop_spec = _parse_crop(crop) if crop is not None else None
+        # the cheap checks first: a wrong Gaussians path or --set fails before the mesh is read
+        rfmt = registry.format_for(gaussians, "gaussians", "read")
+        if not gaussians.is_file():
+            why = "is a folder, not a file" if gaussians.is_dir() else "file not found"
+            raise StrandcapError(f"{gaussians}: {why}")
+        tcfg, gcfg = _trace_config(region, set_ or ())
         evidence = None
         if mesh.is_dir():
             from strandcap.io import CaptureOptions, load_capture
@@ -1114,14 +1120,12 @@ def trace_cmd(
             )
         if region == "auto" and (head.face_regions is None or not head.region_names):
             raise StrandcapError(f"{mesh}: --region auto needs a head mesh with region labels")
-        rfmt = registry.format_for(gaussians, "gaussians", "read")
         g = registry.guarded_read(gaussians, rfmt.reader, **_with_unit(rfmt.reader, unit_mm, drop_invalid))
         if len(g) == 0:
             raise StrandcapError(f"{gaussians}: holds no Gaussians")
         read_count = len(g)
         if crop_spec is not None:
             g = _cropped(g, gaussians, head, mesh, region, crop_spec)
-        tcfg, gcfg = _trace_config(region, set_ or ())
         steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
         t0 = time.perf_counter()

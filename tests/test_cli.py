@@ -563,6 +563,14 @@ def test_trace_takes_set_overrides_of_stage_ii_and_iii_fields(eyebrow_gaussians)
         ("grounding.widths.eyebrow_mm=0", "grounding.widths.eyebrow_mm"),
     ]
     refused_in_one_sentence(args[:-1], "--set", bad, d / "bad.npz")
+    # checked before any file is read: a bad --set or Gaussians path wins over a missing mesh
+    for extra, words in [
+        (("--set", "tracing.trace.cylinder=0.2"), "unknown field 'cylinder'"),
+        ((), "missing.ply: file not found"),
+    ]:
+        g = d / ("missing.ply" if not extra else "gaussians.ply")
+        r = run("trace", g, "--mesh", d / "no_mesh.obj", "--out", d / "x.npz", *extra)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_orient_writes_maps_and_previews_per_view(tmp_path):
