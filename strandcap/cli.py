@@ -69,9 +69,10 @@ def _kind_of(path: Path) -> str:
         return "gaussians" if tag.startswith("strandcap.gaussians") else "strands"
     if ext == ".obj" and path.is_file():
         return "mesh" if _obj_has_faces(path) else "strands"
-    if ext in {".off", ".stl", ".glb", ".gltf"}:
-        return "mesh"
-    return "strands"
+    from strandcap.io import registry
+
+    kinds = {f.kind for f in registry.formats() if ext in f.extensions}
+    return "mesh" if kinds == {"mesh"} else "strands"  # .off, .stl, .glb: only a mesh reads them
 
 
 def _obj_has_faces(path: Path, chunk: int = 1 << 22) -> bool:
