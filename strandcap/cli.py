@@ -259,9 +259,7 @@ def merge(
         if out.resolve() in {p.resolve() for p in inputs}:
             raise StrandcapError(f"{out}: is also an input; write the merge to a new file")
         for p in inputs:
-            if not p.is_file():
-                why = "is a folder, not a file" if p.is_dir() else "file not found"
-                raise StrandcapError(f"{p}: {why}")
+            registry.require_file(p)
         kinds = [_kind_of(p) for p in inputs]
         first = inputs[0]
         for p, k in zip(inputs, kinds, strict=True):
@@ -1098,9 +1096,7 @@ def trace_cmd(
         crop_spec = _parse_crop(crop) if crop is not None else None
         # the cheap checks first: a wrong Gaussians path or --set fails before the mesh is read
         rfmt = registry.format_for(gaussians, "gaussians", "read")
-        if not gaussians.is_file():
-            why = "is a folder, not a file" if gaussians.is_dir() else "file not found"
-            raise StrandcapError(f"{gaussians}: {why}")
+        registry.require_file(gaussians)
         tcfg, gcfg = _trace_config(region, set_ or ())
         evidence = None
         if mesh.is_dir():

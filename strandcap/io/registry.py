@@ -72,13 +72,19 @@ def format_for(path: str | os.PathLike, kind: str, mode: str) -> Format:
     return fmt
 
 
-def guarded_read(path, reader: Callable, **options):
-    """Run ``reader(path)`` and turn any low-level failure into one FormatError sentence."""
+def require_file(path) -> Path:
+    """``path`` as a Path, or one FormatError sentence where it is missing or a folder."""
     p = Path(path)
     if not p.exists():
         raise FormatError(path, "file not found")
     if p.is_dir():
         raise FormatError(path, "is a folder, not a file")
+    return p
+
+
+def guarded_read(path, reader: Callable, **options):
+    """Run ``reader(path)`` and turn any low-level failure into one FormatError sentence."""
+    p = require_file(path)
     try:
         return reader(p, **options)
     except StrandcapError:
