@@ -691,9 +691,7 @@ def _reconstruct_config(region, iterations, gate, device, seed, checkpoint_every
     from strandcap.config_overrides import apply_overrides
 
     sets = list(sets)
-    if any(x.strip().startswith("tracing.") for x in sets) and not any(
-        x.strip().startswith("adapt_tracing") for x in sets
-    ):
+    if _sets_tracing(sets) and not any(x.strip().startswith("adapt_tracing") for x in sets):
         cfg = dataclasses.replace(cfg, adapt_tracing=False)  # stage II values set by hand stay as set
     return apply_overrides(cfg.resolved(), sets)
 
@@ -1058,6 +1056,15 @@ def trace_cmd(
         ),
     ] = None,
     drop_invalid: Annotated[bool, typer.Option(help=DROP_INVALID_HELP)] = False,
+    adapt_tracing: Annotated[
+        bool | None,
+        typer.Option(
+            "--adapt-tracing/--no-adapt-tracing",
+            help="With a capture folder as --mesh: scale stage II's parameters with the pixel "
+            "footprint of its cameras at the Gaussians, as reconstruct does (default: on, unless "
+            "--set sets a tracing field).",
+        ),
+    ] = None,
 ):
     """Stages II+III: trace strands from Gaussians and ground them on the head mesh."""
     import dataclasses
@@ -1098,6 +1105,13 @@ def trace_cmd(
         rfmt = registry.format_for(gaussians, "gaussians", "read")
         registry.require_file(gaussians)
         tcfg, gcfg = _trace_config(region, set_ or ())
+        if adapt_tracing and not mesh.is_dir():
+            raise StrandcapError(
+                f"{mesh}: --adapt-tracing needs a capture folder as --mesh (its cameras give the "
+                "pixel footprint)"
+            )
+        # as reconstruct: tracing values set by hand stay as set unless asked otherwise
+        adapt = adapt_tracing if adapt_tracing is not None else not _sets_tracing(set_ or ())
         evidence = None
         if mesh.is_dir():
             from strandcap.io import CaptureOptions, load_capture
@@ -1123,6 +1137,15 @@ def trace_cmd(
         read_count = len(g)
         if crop_spec is not None:
             g = _cropped(g, gaussians, head, mesh, region, crop_spec)
+        footprint = float("nan")
+        if mesh.is_dir():
+            from strandcap.pipeline import stage_two_tracing
+            from strandcap.stages.tracing import footprint_mm_per_px
+
+            footprint = footprint_mm_per_px(g, cap.cameras)
+            if adapt and np.isfinite(footprint):
+                tcfg = stage_two_tracing(tcfg, footprint)
+                log.info("stage II parameters for the %.3f mm pixel footprint", footprint)
         steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
         t0 = time.perf_counter()
@@ -1179,6 +1202,8 @@ def trace_cmd(
             "gaussians_read": read_count,
             "drop_invalid": drop_invalid,
             "crop": crop,
+            "footprint_mm_per_px": round(footprint, 4) if np.isfinite(footprint) else None,
+            "adapt_tracing": bool(adapt and np.isfinite(footprint)),
             "strands": s.n_strands,
             "grounded": int(np.sum(s.grounded)),
             "timings_s": timings,
@@ -1213,6 +1238,12 @@ class TraceCommandConfig:
 
     tracing: object
     grounding: object
+
+
+def _sets_tracing(sets) -> bool:
+    """Whether any ``--set`` sets a stage II field (``tracing.``): then the footprint adaptation
+    is off unless asked for, so that values set by hand stay as set."""
+    return any(x.strip().startswith("tracing.") for x in sets)
 
 
 def _trace_config(region: str, sets) -> tuple:

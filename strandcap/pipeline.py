@@ -337,7 +337,7 @@ def reconstruct(capture_path, out, cfg: ReconstructConfig, unit_mm=None, progres
         footprint = footprint_mm_per_px(g, cap.cameras)
         tracing = stage_two_tracing(cfg.tracing, footprint) if cfg.adapt_tracing else cfg.tracing
         if tracing is not cfg.tracing:
-            log.info("stage II parameters scaled to the %.3f mm pixel footprint", footprint)
+            log.info("stage II parameters for the %.3f mm pixel footprint", footprint)
             cfg = dataclasses.replace(cfg, tracing=tracing)
             write_text_atomic(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=str))
         fp2 = _stage_fingerprint("strands", cfg.tracing, cfg.grounding) + fp1

@@ -750,3 +750,36 @@ def torch_iteration(path):
     import torch
 
     return int(torch.load(path, map_location="cpu", weights_only=False)["iteration"])
+
+
+def test_trace_from_a_capture_folder_adapts_to_its_pixel_footprint(tmp_path):
+    """As reconstruct: the capture's cameras give the pixel footprint at the Gaussians, and the
+    stage II parameters in force follow it (a beard's cylinder at least a pixel) unless a
+    tracing field is set by hand or the adaptation is turned off."""
+    import json
+
+    from helpers import hair_cap_strands
+
+    from strandcap.io import write_gaussians
+    from strandcap.synth.gaussians import gaussians_from_strands
+
+    cap = tmp_path / "cap"
+    write_native_capture(cap, n_views=4, size=(96, 72), hair=True)
+    g = tmp_path / "g.ply"
+    write_gaussians(gaussians_from_strands(hair_cap_strands(60), None, seed=0), g)
+    base = ("trace", g, "--mesh", cap, "--region", "beard")
+    r = run(*base, "--out", tmp_path / "a.npz")
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((tmp_path / "a.npz.json").read_text())
+    f = rec["footprint_mm_per_px"]
+    assert f > 0 and rec["adapt_tracing"] and rec["tracing"]["footprint_mm"] == pytest.approx(f, abs=1e-4)
+    assert rec["trace_preset"]["cylinder_mm"] == pytest.approx(min(max(f, 0.06), 0.12), abs=1e-4)
+    r = run(*base, "--out", tmp_path / "b.npz", "--set", "tracing.trace.radius_mm=0.3")
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((tmp_path / "b.npz.json").read_text())
+    assert not rec["adapt_tracing"] and rec["tracing"]["footprint_mm"] == 0
+    assert rec["trace_preset"]["radius_mm"] == 0.3 and rec["trace_preset"]["cylinder_mm"] == 0.06
+    # a mesh file has no cameras to measure the footprint with
+    r = run("trace", g, "--mesh", cap / "head.obj", "--adapt-tracing", "--out", tmp_path / "c.npz")
+    assert r.returncode == 1 and "--adapt-tracing needs a capture folder" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "c.npz").exists()

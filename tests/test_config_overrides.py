@@ -63,7 +63,10 @@ def test_footprint_is_depth_over_focal_length():
 
 def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     cfg = TracingConfig(region="eyebrow")
-    assert adapt_to_footprint(cfg, 0.05) is cfg
+    fine = adapt_to_footprint(cfg, 0.05)
+    assert fine.footprint_mm == 0.05  # recorded, and the presets stay in force
+    assert dataclasses.replace(fine, footprint_mm=0.0) == cfg
+    assert fine.trace_config() == cfg.trace_config() and fine.stitch_config() == cfg.stitch_config()
     assert adapt_to_footprint(cfg, float("nan")) is cfg
     coarse = adapt_to_footprint(cfg, 0.3)
     base = cfg.trace_config()
@@ -98,6 +101,29 @@ def test_adaptation_leaves_fine_captures_alone_and_only_widens_coarse_ones():
     assert coarse.smooth.sigma_mm == pytest.approx(SMOOTH_PX * 0.3)
 
 
+def test_the_beard_cylinder_is_at_least_a_pixel_where_the_footprint_is_known():
+    from strandcap.stages.tracing import TRACE_PRESETS
+    from strandcap.stages.tracing.pipeline import COARSE_CYLINDER_MM
+
+    beard = TracingConfig(region="beard")
+    preset = TRACE_PRESETS["beard"].cylinder_mm
+    assert beard.trace_config().cylinder_mm == preset  # no footprint: the preset
+    assert adapt_to_footprint(beard, 0.04).trace_config().cylinder_mm == preset  # finer than r_c
+    assert adapt_to_footprint(beard, 0.11).trace_config().cylinder_mm == pytest.approx(0.11)
+    assert adapt_to_footprint(beard, 0.14).trace_config().cylinder_mm == pytest.approx(COARSE_CYLINDER_MM)
+    assert adapt_to_footprint(beard, 0.3).trace_config().cylinder_mm == pytest.approx(COARSE_CYLINDER_MM)
+    # the parameters a run records are those in force
+    assert adapt_to_footprint(beard, 0.11).with_presets().trace.cylinder_mm == pytest.approx(0.11)
+    # brows keep theirs (cylinder_px 0) ...
+    brow = adapt_to_footprint(TracingConfig(region="eyebrow"), 0.11)
+    assert brow.trace_config().cylinder_mm == TRACE_PRESETS["eyebrow"].cylinder_mm
+    # ... also in a full-face trace, where each region takes its own preset's rule
+    face = adapt_to_footprint(TracingConfig(region="auto"), 0.11)
+    assert face.for_region("eyebrow").trace_config().cylinder_mm == TRACE_PRESETS["eyebrow"].cylinder_mm
+    assert face.for_region("eyelash").trace_config().cylinder_mm == TRACE_PRESETS["eyelash"].cylinder_mm
+    assert face.for_region("beard").trace_config().cylinder_mm == pytest.approx(0.11)
+
+
 def test_coarse_footprints_link_from_the_coarse_floor_not_the_fine_gap():
     cfg = TracingConfig(region="beard", stitch=StitchConfig(link_mm=3.0, coarse_link_mm=2.0))
     assert adapt_to_footprint(cfg, 0.1).stitch.link_mm == 3.0  # fine: the preset's gap
@@ -129,7 +155,9 @@ def test_adaptation_stops_growing_past_the_coarsest_footprint():
     cfg = TracingConfig(region="beard")
     a = adapt_to_footprint(cfg, COARSEST_ADAPTED_FOOTPRINT_MM)
     b = adapt_to_footprint(cfg, 5 * COARSEST_ADAPTED_FOOTPRINT_MM)
-    assert a == b
+    assert b.footprint_mm == 5 * COARSEST_ADAPTED_FOOTPRINT_MM  # the measured footprint is recorded
+    assert dataclasses.replace(a, footprint_mm=0.0) == dataclasses.replace(b, footprint_mm=0.0)
+    assert a.trace_config() == b.trace_config()
 
 
 def test_a_stage_version_bump_changes_only_that_stage_fingerprint(monkeypatch):

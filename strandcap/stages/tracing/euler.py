@@ -34,6 +34,20 @@ class TraceConfig:
         angle_deg: tau_a, neighbours must be within this of the current direction (chosen 25;
             eyebrow preset 20, eyelash 30).
         cylinder_mm: r_c, suppression cylinder radius around an accepted segment (chosen 0.12).
+        cylinder_px: where the capture's pixel footprint at the hair is known
+            (``TracingConfig.footprint_mm``, which ``reconstruct`` measures), r_c is at least
+            this many pixels, up to the coarse footprints' 0.12 mm (strandcap's; 0: off).
+            Stage I places a needle only to within about a pixel, so on real output a hair's
+            own needles scatter wider than a thin cylinder, and what it leaves is traced again
+            as a second path beside the first. The beard preset uses 1 px. On the three 512-px
+            beard demos (0.109 mm pixels) 0.06 -> 0.109 mm cut the GT length traced twice from
+            13.5% to 8.2%, the strands from 1.25x to 1.11x the hair count and their length from
+            1.33x to 1.22x the GT's, with SC at the paper's 1 mm thresholds unchanged (0.9924 /
+            0.9926 -> 0.9924 / 0.9927), 0.006 lower at 0.5 mm (0.9444 -> 0.9385), and F1 higher
+            at every threshold (0.9809 -> 0.9841 at 0.5 mm). The stage-I-like grooms have no
+            footprint, so their figures stand. On the brow demo (also 0.109 mm pixels) the same
+            cost SC 0.011 at 0.5 mm (0.957 -> 0.946), so brows and lashes keep 0
+            (benchmarks/HISTORY.md, forty-third session).
         parallel_deg: tau_sim, below this a candidate in the cylinder is redundant (chosen 20).
         min_crossing_mm: L_min, a crossing candidate survives if its look-ahead reaches this.
         min_strand_mm: traced strands shorter than this are dropped.
@@ -100,6 +114,7 @@ class TraceConfig:
     radius_mm: float = 0.25
     angle_deg: float = 25.0
     cylinder_mm: float = 0.12
+    cylinder_px: float = 0.0
     parallel_deg: float = 20.0
     min_crossing_mm: float = 1.0
     min_strand_mm: float = 0.6
@@ -154,7 +169,10 @@ TRACE_PRESETS = {
     # 0.943 / 0.986 / 0.988 with 1.09x; radius 0.15 or 0.25 lost), long beard (5,000) 0.852 /
     # 0.933 / 0.940 -> 0.881 / 0.944 / 0.951, mustache 0.867 / 0.988 / 0.989 -> 0.908 / 0.992 /
     # 0.993 with 0.80 strands per hair instead of 0.67. Stubble keeps the default (mixed, +-0.002).
-    "beard": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
+    # at least a pixel where the footprint is known (``cylinder_px``; forty-third session)
+    "beard": TraceConfig(
+        radius_mm=0.2, cylinder_mm=0.06, cylinder_px=1.0, lateral_sigma_mm=0.05, angular_sigma_deg=6.0
+    ),
     "mustache": TraceConfig(radius_mm=0.2, cylinder_mm=0.06, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     "stubble": TraceConfig(min_strand_mm=0.4, lateral_sigma_mm=0.05, angular_sigma_deg=6.0),
     # eyelash tau_a 30 deg with stitching's narrower junction ball, wider swap and 35 deg links

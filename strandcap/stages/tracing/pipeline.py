@@ -100,6 +100,10 @@ class TracingConfig:
         smooth: Gaussian smoothing of the strands along their length, run after stage III's
             grounding by :func:`smooth_after_grounding`; None takes ``SMOOTH_PRESETS[region]``
             (widened by :func:`adapt_to_footprint` at coarse pixel footprints).
+        footprint_mm: the capture's pixel footprint at the hair, mm per pixel
+            (:func:`footprint_mm_per_px`), which :func:`adapt_to_footprint` records; 0:
+            unknown (Gaussians from elsewhere, or generated ones). Where a region's preset asks
+            (``TraceConfig.cylinder_px``), the suppression cylinder in force is widened to it.
     """
 
     region: str = "beard"
@@ -109,6 +113,7 @@ class TracingConfig:
     trace: TraceConfig | None = None
     stitch: StitchConfig | None = None
     smooth: SmoothConfig | None = None
+    footprint_mm: float = 0.0
 
     def _preset(self, value, presets: dict):
         if value is not None:
@@ -150,8 +155,14 @@ class TracingConfig:
         return repr((c.filter, c.mean_shift_config(), c.trace_config(), c.stitch_config()))
 
     def trace_config(self) -> TraceConfig:
-        """The tracing parameters in force: ``trace``, else the region's preset."""
-        return self._preset(self.trace, TRACE_PRESETS)
+        """The tracing parameters in force: ``trace``, else the region's preset, with the
+        suppression cylinder at least ``cylinder_px`` pixels of ``footprint_mm`` (at most
+        :data:`COARSE_CYLINDER_MM`) where both are set."""
+        tr = self._preset(self.trace, TRACE_PRESETS)
+        if tr.cylinder_px <= 0 or not self.footprint_mm > 0:
+            return tr
+        widened = max(tr.cylinder_mm, min(tr.cylinder_px * self.footprint_mm, COARSE_CYLINDER_MM))
+        return tr if widened == tr.cylinder_mm else dataclasses.replace(tr, cylinder_mm=widened)
 
     def mean_shift_config(self) -> MeanShiftConfig:
         """The mean-shift parameters in force: ``mean_shift``, else the region's preset."""
@@ -266,11 +277,15 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     minimum strand length stays the preset's: raising it
     with the footprint helped the dense brow's precision but cost the sparse beard its recall.
     Measured on the demo captures at 512 px (benchmarks/HISTORY.md, bench_footprint). Finer
-    footprints return ``cfg`` unchanged; coarser ones than
-    :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are adapted as for that footprint.
+    footprints keep the presets; coarser ones than :data:`COARSEST_ADAPTED_FOOTPRINT_MM` are
+    adapted as for that footprint. Every finite footprint is recorded
+    (``TracingConfig.footprint_mm``), for the presets that scale with it at any footprint
+    (``TraceConfig.cylinder_px``); an unknown one (NaN, or not above 0) returns ``cfg``.
     """
-    if not np.isfinite(footprint_mm) or footprint_mm <= FINE_FOOTPRINT_MM:
+    if not np.isfinite(footprint_mm) or footprint_mm <= 0:
         return cfg
+    if footprint_mm <= FINE_FOOTPRINT_MM:
+        return dataclasses.replace(cfg, footprint_mm=float(footprint_mm))
     f = min(float(footprint_mm), COARSEST_ADAPTED_FOOTPRINT_MM)
     if footprint_mm > COARSEST_ADAPTED_FOOTPRINT_MM:
         log.warning(
@@ -287,6 +302,7 @@ def adapt_to_footprint(cfg: TracingConfig, footprint_mm: float, reoriented: bool
     sm = cfg.smooth_config()
     return dataclasses.replace(
         cfg,
+        footprint_mm=float(footprint_mm),
         filter=dataclasses.replace(cfg.filter, max_erank=max(cfg.filter.max_erank, 2.2)),
         mean_shift=dataclasses.replace(ms, sigma_p_mm=sigma, radius_mm=max(ms.radius_mm, 2.0 * sigma)),
         trace=dataclasses.replace(
