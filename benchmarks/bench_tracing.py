@@ -37,9 +37,10 @@ default groom generator, with hairs that slide along the skin (``slide=True``) a
 contact too (``contact=1``, ``strandcap.synth.collide``). The subjects rows average the quality
 rows over as many grooms (seeds) per region as the paper averages subjects (``PAPER_SUBJECTS``:
 eyebrow 5, eyelash 4, beard 3), with each score's spread over the grooms beside the paper's row.
-``--noise NAME`` (``NOISES``) runs the quality, subjects and scale rows on another generator; the
-scale rows then take as many hairs as give that generator ~1M and ~4.2M Gaussians (``DENSE``
-needs about a quarter of the default's).
+``--noise NAME`` (``NOISES``) runs the quality, subjects, scale and ablations rows on another
+generator; the scale rows then take as many hairs as give that generator ~1M and ~4.2M Gaussians
+(``DENSE`` needs about a quarter of the default's), and the ablations' "+ unreliable" and
+"fainter needles err more" arms add their defect to that generator's.
 The face rows trace a full face (eyelashes, eyebrows and a beard on one head) in one run with
 ``region="auto"`` (each region's Gaussians with its preset), against each region traced alone and
 against one preset (the beard's) for all. The arms rows (``arms GROOM [--seeds N] CHANGE ...``)
@@ -615,7 +616,11 @@ def crossing_patch(n_per_layer=200, angle_deg=35.0, spacing_mm=0.35, seed=0):
     return Strands.from_list(polys)
 
 
-def ablations(skin, q):
+def ablations(skin, q, noise: StageILikeConfig | None = None):
+    """The paper's ablations side by side, on ``noise``'s generator (default: its own)."""
+    base = noise or StageILikeConfig()
+    gen = NOISE_NAMES.get(id(noise), "")
+    pic = noise_suffix(next((k for k, v in NOISES.items() if v is noise), "default"))
     rows = []
     # crossing-aware suppression where it matters: a dense patch of crossing strands, scored
     # after tracing alone and after stitching (which re-joins strands broken at crossings)
@@ -623,7 +628,7 @@ def ablations(skin, q):
     from strandcap.stages.tracing.filtering import filter_mask, mean_shift, split_needles
 
     gt = crossing_patch()
-    g = gaussians_from_strands(gt, None, seed=0)
+    g = gaussians_from_strands(gt, None, noise, seed=0)
     pts = mean_shift(
         split_needles(g.subset(filter_mask(g, FilterConfig())), FilterConfig()), MEAN_SHIFT_PRESETS["beard"]
     )
@@ -635,7 +640,7 @@ def ablations(skin, q):
             ev = evaluate(st, gt, region="beard")
             rows.append(
                 {
-                    "benchmark": f"crossing patch ({gt.n_strands}, 35 deg) cylinder {r_c} mm: {name}",
+                    "benchmark": f"crossing patch{gen} ({gt.n_strands}, 35 deg) cylinder {r_c} mm: {name}",
                     "value": "traced: recall "
                     + " / ".join(f"{x.recall:.3f}" for x in ev_raw.scores)
                     + f", F1, SC {fmt_scores(ev_raw)} ({raw.n_strands} strands); stitched: recall "
@@ -651,8 +656,8 @@ def ablations(skin, q):
     for groom, unreliable in cases:
         hair = STYLES[groom].hair_type
         gt = make_groom(groom, skin, seed=0)
-        noise = StageILikeConfig(unreliable_fraction=UNRELIABLE_FRACTION) if unreliable else None
-        g = gaussians_from_strands(gt, skin, noise, seed=0)
+        source = replace(base, unreliable_fraction=UNRELIABLE_FRACTION) if unreliable else noise
+        g = gaussians_from_strands(gt, skin, source, seed=0)
         preset = TRACE_PRESETS[hair]
         variants = {
             "full method": TracingConfig(region=hair),
@@ -672,7 +677,8 @@ def ablations(skin, q):
             ev = evaluate(s, gt, region=hair)
             rows.append(
                 {
-                    "benchmark": f"{groom}{' + unreliable' * unreliable}: {name} ({s.n_strands} strands)",
+                    "benchmark": f"{groom}{gen}{' + unreliable' * unreliable}: {name} "
+                    f"({s.n_strands} strands)",
                     "value": "recall "
                     + " / ".join(f"{x.recall:.3f}" for x in ev.scores)
                     + f"; F1, SC {fmt_scores(ev)}",
@@ -681,7 +687,7 @@ def ablations(skin, q):
             )
             if name == "full method" and not unreliable:
                 traced[groom] = (ungrounded["strands"], gt)
-    rows += opacity_over_seeds(skin, q)
+    rows += opacity_over_seeds(skin, q, noise=noise)
     # stage III ablations: gravity for beards, projection for eyebrows near the glabella
     s, gt = traced["beard"]
     for name, cfg in {
@@ -699,24 +705,28 @@ def ablations(skin, q):
             q,
             (-160.0, -90.0, 120.0),
             (0.0, -75.0, 40.0),
-            f"beard_{tag}.png",
+            f"beard_{tag}{pic}.png",
             f"beard, {name}: green = root right, red = reversed",
         )
-        rows.append({"benchmark": f"beard grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
+        rows.append({"benchmark": f"beard{gen} grounding: {name}", "value": f"root acc {fmt_roots(ev)}"})
     gt_flat = make_groom("eyebrow", skin, seed=0, elevation_deg=(2.0, 6.0))
-    g_flat = gaussians_from_strands(gt_flat, skin, seed=0)
+    g_flat = gaussians_from_strands(gt_flat, skin, noise, seed=0)
     flat = trace_gaussians(g_flat, skin, TracingConfig(region="eyebrow"), q)
-    for (s, gt), brow in ((traced["eyebrow"], "eyebrow"), ((flat, gt_flat), "flat-lying eyebrow (2-6 deg)")):
-        rows += eyebrow_grounding_rows(s, gt, skin, q, brow)
+    brows = ((traced["eyebrow"], f"eyebrow{gen}"), ((flat, gt_flat), f"flat-lying eyebrow{gen} (2-6 deg)"))
+    for (s, gt), brow in brows:
+        rows += eyebrow_grounding_rows(s, gt, skin, q, brow, pic)
     return rows
 
 
-def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS):
+def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS, noise: StageILikeConfig | None = None):
     """Opacity weighting against its ablation on the eyebrow over ``seeds`` grooms (each seed a
     new groom and its Gaussians), paired per seed: one run's SC differences are a few
     thousandths, the size of a groom's own scatter. Two generators: the default one (opacity
     drawn independently of a needle's error) and one whose fainter needles err more
-    (``opacity_reliability`` 2, RMS error unchanged), as the paper observes of stage I."""
+    (``opacity_reliability`` 2, RMS error unchanged), as the paper observes of stage I; both
+    from ``noise``'s generator where given."""
+    base = noise or StageILikeConfig()
+    tag = NOISE_NAMES.get(id(noise), "")
     rows = []
     hair = "eyebrow"
     ablation = TracingConfig(
@@ -724,14 +734,14 @@ def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS):
         mean_shift=replace(MEAN_SHIFT_PRESETS[hair], opacity_weighting=False),
         trace=replace(TRACE_PRESETS[hair], opacity_weighting=False),
     )
-    for label, noise in (
-        ("default generator", StageILikeConfig()),
-        ("fainter needles err more (opacity_reliability 2)", StageILikeConfig(opacity_reliability=2.0)),
+    for label, gen in (
+        ("default generator" if noise is None else "generator", base),
+        ("fainter needles err more (opacity_reliability 2)", replace(base, opacity_reliability=2.0)),
     ):
         full, abl = [], []
         for seed in range(seeds):
             gt = make_groom(hair, skin, seed=seed)
-            g = gaussians_from_strands(gt, skin, noise, seed=seed)
+            g = gaussians_from_strands(gt, skin, gen, seed=seed)
             for arm, cfg in ((full, None), (abl, ablation)):
                 ev = evaluate(pipeline(g, skin, q, hair, tracing=cfg)[0], gt, region=hair)
                 arm.append([x.sc for x in ev.scores] + [x.f1 for x in ev.scores])
@@ -740,7 +750,7 @@ def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS):
         se = d.std(0, ddof=1) / np.sqrt(len(d))
         rows.append(
             {
-                "benchmark": f"eyebrow, {label}, {seeds} grooms: opacity weighting (full) against none",
+                "benchmark": f"eyebrow{tag}, {label}, {seeds} grooms: opacity weighting (full) against none",
                 "value": "mean SC full "
                 + " / ".join(f"{x:.4f}" for x in full[:, :3].mean(0))
                 + ", ablation "
@@ -757,7 +767,7 @@ def opacity_over_seeds(skin, q, seeds: int = OPACITY_SEEDS):
     return rows
 
 
-def eyebrow_grounding_rows(s, gt, skin, q, brow):
+def eyebrow_grounding_rows(s, gt, skin, q, brow, suffix=""):
     rows = []
     for name, method in {"projection (full)": "projection", "3D proximity": "proximity"}.items():
         cfg = GroundingConfig(region="eyebrow", eyebrow=EyebrowGroundingConfig(method=method))
@@ -772,7 +782,7 @@ def eyebrow_grounding_rows(s, gt, skin, q, brow):
             q,
             (0.0, 30.0, 330.0),
             (0.0, 20.0, 60.0),
-            f"eyebrow_{'flat_' if 'flat' in brow else ''}{method}.png",
+            f"eyebrow_{'flat_' if 'flat' in brow else ''}{method}{suffix}.png",
             f"{brow}, {name} grounding: green = root right, red = reversed",
         )
         ev_all = evaluate(out, gt, region="eyebrow")
@@ -918,7 +928,7 @@ def main():
         "face",
     )
     noise_name = "default"
-    if "--noise" in what:  # the generator for subjects, quality and scale (arms takes its own)
+    if "--noise" in what:  # the generator for subjects, quality, scale, ablations (arms: its own)
         i = what.index("--noise")
         noise_name = what[i + 1] if i + 1 < len(what) else ""
         if noise_name not in NOISES:
@@ -934,7 +944,7 @@ def main():
     if "quality" in what:
         rows += [quality_row(gm, skin, q, noise) for gm in ("eyebrow", "eyelash", "beard")]
     if "ablations" in what:
-        rows += ablations(skin, q)
+        rows += ablations(skin, q, noise)
     if "scale" in what:
         rows += scale(skin, noise)
     if "ceiling" in what:
