@@ -1060,9 +1060,17 @@ def trace_cmd(
         bool | None,
         typer.Option(
             "--adapt-tracing/--no-adapt-tracing",
-            help="With a capture folder as --mesh: scale stage II's parameters with the pixel "
-            "footprint of its cameras at the Gaussians, as reconstruct does (default: on, unless "
-            "--set sets a tracing field).",
+            help="Scale stage II's parameters with the pixel footprint at the hair, as reconstruct "
+            "does: measured from the cameras of a capture folder given as --mesh, or given by "
+            "--footprint-mm (default: on where there is one, unless --set sets a tracing field).",
+        ),
+    ] = None,
+    footprint_mm: Annotated[
+        float | None,
+        typer.Option(
+            help="Pixel footprint at the hair, mm per pixel, of the images the Gaussians were "
+            "fitted to (e.g. depth / focal length in pixels), for Gaussians from a capture "
+            "strandcap has no cameras for; overrides what a capture folder's cameras give."
         ),
     ] = None,
 ):
@@ -1105,10 +1113,12 @@ def trace_cmd(
         rfmt = registry.format_for(gaussians, "gaussians", "read")
         registry.require_file(gaussians)
         tcfg, gcfg = _trace_config(region, set_ or ())
-        if adapt_tracing and not mesh.is_dir():
+        if footprint_mm is not None and not (np.isfinite(footprint_mm) and footprint_mm > 0):
+            raise StrandcapError(f"--footprint-mm {footprint_mm}: must be a positive number of mm per pixel")
+        if adapt_tracing and not mesh.is_dir() and footprint_mm is None:
             raise StrandcapError(
                 f"{mesh}: --adapt-tracing needs a capture folder as --mesh (its cameras give the "
-                "pixel footprint)"
+                "pixel footprint) or --footprint-mm"
             )
         # as reconstruct: tracing values set by hand stay as set unless asked otherwise
         adapt = adapt_tracing if adapt_tracing is not None else not _sets_tracing(set_ or ())
@@ -1137,15 +1147,16 @@ def trace_cmd(
         read_count = len(g)
         if crop_spec is not None:
             g = _cropped(g, gaussians, head, mesh, region, crop_spec)
-        footprint = float("nan")
-        if mesh.is_dir():
-            from strandcap.pipeline import stage_two_tracing
+        footprint = float("nan") if footprint_mm is None else float(footprint_mm)
+        if mesh.is_dir() and footprint_mm is None:
             from strandcap.stages.tracing import footprint_mm_per_px
 
             footprint = footprint_mm_per_px(g, cap.cameras)
-            if adapt and np.isfinite(footprint):
-                tcfg = stage_two_tracing(tcfg, footprint)
-                log.info("stage II parameters for the %.3f mm pixel footprint", footprint)
+        if adapt and np.isfinite(footprint):
+            from strandcap.pipeline import stage_two_tracing
+
+            tcfg = stage_two_tracing(tcfg, footprint)
+            log.info("stage II parameters for the %.3f mm pixel footprint", footprint)
         steps = list(TRACE_STEPS) + (["ground", "smooth"] if ground else ["smooth"])
         timings = {}
         t0 = time.perf_counter()

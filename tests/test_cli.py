@@ -779,7 +779,15 @@ def test_trace_from_a_capture_folder_adapts_to_its_pixel_footprint(tmp_path):
     rec = json.loads((tmp_path / "b.npz.json").read_text())
     assert not rec["adapt_tracing"] and rec["tracing"]["footprint_mm"] == 0
     assert rec["trace_preset"]["radius_mm"] == 0.3 and rec["trace_preset"]["cylinder_mm"] == 0.06
-    # a mesh file has no cameras to measure the footprint with
+    # a mesh file has no cameras to measure the footprint with: it is given, or there is none
     r = run("trace", g, "--mesh", cap / "head.obj", "--adapt-tracing", "--out", tmp_path / "c.npz")
     assert r.returncode == 1 and "--adapt-tracing needs a capture folder" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "c.npz").exists()
+    r = run("trace", g, "--mesh", cap / "head.obj", "--footprint-mm", "-1", "--out", tmp_path / "c.npz")
+    assert r.returncode == 1 and "--footprint-mm -1.0: must be a positive number" in r.stderr
+    assert not (tmp_path / "c.npz").exists()
+    r = run("trace", g, "--mesh", cap / "head.obj", "--footprint-mm", "0.1", "--out", tmp_path / "d.npz")
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((tmp_path / "d.npz.json").read_text())
+    assert rec["footprint_mm_per_px"] == 0.1 and rec["adapt_tracing"]
+    assert rec["trace_preset"]["cylinder_mm"] == pytest.approx(0.1)
