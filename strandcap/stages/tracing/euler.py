@@ -37,16 +37,18 @@ class TraceConfig:
         cylinder_px: where the capture's pixel footprint at the hair is known
             (``TracingConfig.footprint_mm``, which ``reconstruct`` measures), r_c is at least
             this many pixels, up to the coarse footprints' 0.12 mm (strandcap's; 0: off).
-            Stage I places a needle only to within about a pixel, so on real output a hair's
-            own needles scatter wider than a thin cylinder, and what it leaves is traced again
-            as a second path beside the first. The beard preset uses 1 px. On the three 512-px
-            beard demos (0.109 mm pixels) 0.06 -> 0.109 mm cut the GT length traced twice from
-            13.5% to 8.2%, the strands from 1.25x to 1.11x the hair count and their length from
-            1.33x to 1.22x the GT's, with SC at the paper's 1 mm thresholds unchanged (0.9924 /
-            0.9926 -> 0.9924 / 0.9927), 0.006 lower at 0.5 mm (0.9444 -> 0.9385), and F1 higher
-            at every threshold (0.9809 -> 0.9841 at 0.5 mm). The stage-I-like grooms have no
-            footprint, so their figures stand. On the brow demo (also 0.109 mm pixels) the same
-            cost SC 0.011 at 0.5 mm (0.957 -> 0.946), so brows and lashes keep 0
+            On real output a hair's own needles spread across it (on the 512-px beard demos 14 /
+            39 um from the hair, median / p90), wide enough for a second path beside the first
+            outside a thin cylinder: there most hair traced twice is two paths 0.055-0.09 mm
+            apart (benchmarks/HISTORY.md, forty-second session). The beard preset uses 1 px.
+            On the three 512-px beard demos (0.109 mm pixels) 0.06 -> 0.109 mm cut the GT length
+            traced twice from 13.5% to 8.2%, the strands from 1.25x to 1.11x the hair count and
+            their length from 1.33x to 1.22x the GT's, with SC at the paper's 1 mm thresholds
+            unchanged (0.9924 / 0.9926 -> 0.9924 / 0.9927), 0.006 lower at 0.5 mm (0.9444 ->
+            0.9385), and F1 higher at every threshold (0.9809 -> 0.9841 at 0.5 mm); the GT
+            length with a path of its own fell from 94.1% to 92.3%. The stage-I-like grooms
+            have no footprint, so their figures stand. On the brow demo (also 0.109 mm pixels)
+            the same cost SC 0.011 at 0.5 mm (0.957 -> 0.946), so brows and lashes keep 0
             (benchmarks/HISTORY.md, forty-third session).
         parallel_deg: tau_sim, below this a candidate in the cylinder is redundant (chosen 20).
         min_crossing_mm: L_min, a crossing candidate survives if its look-ahead reaches this.
