@@ -616,11 +616,12 @@ def crossing_patch(n_per_layer=200, angle_deg=35.0, spacing_mm=0.35, seed=0):
     return Strands.from_list(polys)
 
 
-def ablations(skin, q, noise: StageILikeConfig | None = None):
-    """The paper's ablations side by side, on ``noise``'s generator (default: its own)."""
+def ablations(skin, q, noise_name: str = "default"):
+    """The paper's ablations side by side, on the generator ``NOISES[noise_name]``."""
+    noise = NOISES[noise_name]
     base = noise or StageILikeConfig()
     gen = NOISE_NAMES.get(id(noise), "")
-    pic = noise_suffix(next((k for k, v in NOISES.items() if v is noise), "default"))
+    pic = noise_suffix(noise_name)
     rows = []
     # crossing-aware suppression where it matters: a dense patch of crossing strands, scored
     # after tracing alone and after stitching (which re-joins strands broken at crossings)
@@ -944,7 +945,7 @@ def main():
     if "quality" in what:
         rows += [quality_row(gm, skin, q, noise) for gm in ("eyebrow", "eyelash", "beard")]
     if "ablations" in what:
-        rows += ablations(skin, q, noise)
+        rows += ablations(skin, q, noise_name)
     if "scale" in what:
         rows += scale(skin, noise)
     if "ceiling" in what:
