@@ -17,6 +17,15 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
     fi
 fi
 
+# A new venv takes about 2.5 GB, and pip's downloads more while it installs: say so up front
+# rather than fail half-installed with "No space left on device".
+need_kb=$((3 * 1024 * 1024))
+free_kb=$(df -Pk . | awk 'NR == 2 {print $4}')
+if [ ! -x .venv/bin/python ] && [ -n "$free_kb" ] && [ "$free_kb" -lt "$need_kb" ]; then
+    echo "setup: only $((free_kb / 1024)) MB free on $(pwd)'s disk; strandcap's .venv needs about 3 GB while it installs" >&2
+    exit 1
+fi
+
 PY=${PY:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
