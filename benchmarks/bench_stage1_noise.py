@@ -9,6 +9,10 @@ filter: their count, the share whose centre lies within 0.1 mm of a ground-truth
 those the median and 90th-percentile angle between the principal axis and the hair's tangent.
 The paper's opacity weighting (appendix "Stage II: Tracing") rests on low-opacity Gaussians
 being the unreliable ones; the generator only tests that claim if it reproduces this relation.
+
+The same per quintile of two shape measures, which the paper names as the cause of an
+unreliable direction ("ill-conditioned anisotropy, a weak principal axis"): the axis ratio
+(largest over middle scale) and the needle's length (2 x its largest scale, mm).
 """
 
 from __future__ import annotations
@@ -32,13 +36,19 @@ BANDS = (0.05, 0.2, 0.4, 0.7, 0.9, 1.01)
 NEAR_MM = 0.1
 
 
-def quality_by_opacity(g, gt) -> list[dict]:
-    """Per opacity band: count, share near a GT hair, median / p90 axis error (deg) of those."""
+def axis_errors(g, gt) -> tuple[np.ndarray, np.ndarray]:
+    """``(N,)`` distance (mm) from each Gaussian's centre to the nearest GT hair sample, and
+    ``(N,)`` angle (deg) between its principal axis and that sample's tangent."""
     s = gt.resample(spacing=0.02)
     tangent = s.tangents()
     dist, idx = cKDTree(s.points).query(g.means, k=1)
     cos = np.abs(np.sum(g.principal_axes() * tangent[idx], axis=1))
-    err = np.degrees(np.arccos(np.clip(cos, 0, 1)))
+    return dist, np.degrees(np.arccos(np.clip(cos, 0, 1)))
+
+
+def quality_by_opacity(g, gt) -> list[dict]:
+    """Per opacity band: count, share near a GT hair, median / p90 axis error (deg) of those."""
+    dist, err = axis_errors(g, gt)
     op = g.opacities
     rows = []
     for lo, hi in zip(BANDS[:-1], BANDS[1:], strict=True):
@@ -50,6 +60,31 @@ def quality_by_opacity(g, gt) -> list[dict]:
                 "band": f"{lo:.2f}-{min(hi, 1):.2f}",
                 "count": int(band.sum()),
                 "near": float(near.sum() / max(band.sum(), 1)),
+                "median_deg": float(np.median(e)) if len(e) else float("nan"),
+                "p90_deg": float(np.percentile(e, 90)) if len(e) else float("nan"),
+            }
+        )
+    return rows
+
+
+def shape_measures(g) -> dict[str, np.ndarray]:
+    """``(N,)`` axis ratio (largest / middle scale) and length (2 x largest scale, mm)."""
+    s = np.sort(np.exp(g.log_scales.astype(np.float64)), axis=1)[:, ::-1]
+    return {"axis ratio": s[:, 0] / s[:, 1], "length mm": 2.0 * s[:, 0]}
+
+
+def quality_by_quintile(values: np.ndarray, dist: np.ndarray, err: np.ndarray) -> list[dict]:
+    """Per quintile of ``values (N,)``: its range, and for the Gaussians within
+    :data:`NEAR_MM` of a hair the median / p90 axis error (deg)."""
+    edges = np.quantile(values, np.linspace(0, 1, 6))
+    rows = []
+    for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        band = (values >= lo) & ((values < hi) if k < 4 else (values <= hi))
+        e = err[band & (dist < NEAR_MM)]
+        rows.append(
+            {
+                "band": f"{lo:.3g}-{hi:.3g}",
+                "count": int(band.sum()),
                 "median_deg": float(np.median(e)) if len(e) else float("nan"),
                 "p90_deg": float(np.percentile(e, 90)) if len(e) else float("nan"),
             }
@@ -73,6 +108,18 @@ def main() -> None:
         g = g.subset(filter_mask(g, fcfg, q))
         t = quality_by_opacity(g, gt)
         tables[name] = t
+        dist, err = axis_errors(g, gt)
+        for measure, values in shape_measures(g).items():
+            qt = quality_by_quintile(values, dist, err)
+            tables[f"{name}, {measure}"] = qt
+            rows.extend(
+                {
+                    "benchmark": f"{name}, {measure} {r['band']}",
+                    "value": f"{r['count']:,} Gaussians, axis error median {r['median_deg']:.1f} / "
+                    f"p90 {r['p90_deg']:.1f} deg",
+                }
+                for r in qt
+            )
         for r in t:
             rows.append(
                 {
