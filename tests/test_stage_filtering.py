@@ -14,6 +14,8 @@ from strandcap.stages.tracing import (
     effective_rank,
     filter_mask,
     mean_shift,
+    reaim_single_points,
+    reaim_single_points_reference,
     split_needles,
 )
 from strandcap.stages.tracing.filtering import angular_kernel_table, mean_shift_reference
@@ -217,3 +219,56 @@ def test_trace_gaussians_reports_the_same_seven_steps_with_or_without_step_zero(
     ]
     rounds = [t for n, t in within if n == "stitch"]
     assert rounds and rounds[0].startswith("round 1: ") and rounds[-1].endswith(" strands")
+
+
+def test_a_single_point_needle_takes_the_direction_of_the_long_needles_around_it():
+    # points of long needles along x, and one point of a stubby needle aimed 60 deg off
+    xs = np.linspace(-0.5, 0.5, 11)
+    pts = np.vstack([np.stack([xs, np.zeros(11), np.zeros(11)], 1), [[0.02, 0.03, 0.0]]])
+    tilt = np.radians(60.0)
+    dirs = np.vstack([np.tile([1.0, 0, 0], (11, 1)), [[-np.cos(tilt), -np.sin(tilt), 0.0]]])
+    op = OrientedPoints(pts, dirs, np.full(12, 0.5), np.arange(12))
+    single = np.zeros(12, bool)
+    single[-1] = True
+    out, n = reaim_single_points(op, single, np.full(12, 0.4), radius_mm=0.15, neighbours=16)
+    assert n == 1
+    # along x, with the sign of its own direction (undirected axes keep their orientation)
+    np.testing.assert_allclose(out.dirs[-1], [-1.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_array_equal(out.dirs[:11], dirs[:11])
+    # no voter within the radius: it keeps its own direction
+    far, n = reaim_single_points(op, single, np.full(12, 0.4), radius_mm=0.01, neighbours=16)
+    assert n == 0
+    np.testing.assert_array_equal(far.dirs, dirs)
+
+
+def test_reaim_matches_reference():
+    rng = np.random.default_rng(1)
+    m = 400
+    pts = rng.uniform(0, 1.0, (m, 3))
+    d = rng.normal(size=(m, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    op = OrientedPoints(pts, d, np.full(m, 0.3), np.arange(m))
+    single = rng.uniform(size=m) < 0.2
+    weight = rng.uniform(0.1, 1.0, m)
+    fast, n = reaim_single_points(op, single, weight, radius_mm=0.2, neighbours=8)
+    ref = reaim_single_points_reference(op, single, weight, radius_mm=0.2, neighbours=8)
+    assert 0 < n <= single.sum()
+    np.testing.assert_allclose(fast.dirs, ref, atol=1e-9)
+
+
+def test_the_beard_preset_reaims_single_point_needles_and_the_brow_preset_does_not():
+    from strandcap.stages.tracing import TracingConfig, trace_gaussians
+
+    xs = np.linspace(0, 6, 61)
+    hair = needles(np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1), [[1, 0, 0]] * len(xs))
+    # two stubby needles on the hair (0.06 mm long: one split point each), aimed 45 deg off
+    stubs = needles([[3.0, 0.02, 0.0], [1.5, -0.02, 0.0]], [[1, 1, 0], [1, -1, 0]], 0.03, 0.005)
+    g = GaussianSet.concatenate([hair, stubs])
+    for region, reaimed in (("beard", True), ("eyebrow", False)):
+        seen = {}
+        trace_gaussians(
+            g,
+            cfg=TracingConfig(region=region),
+            on_step=lambda n, sec, what, seen=seen: seen.setdefault(n, what),
+        )
+        assert seen["split"].endswith("; 2 single-point needles re-aimed") == reaimed

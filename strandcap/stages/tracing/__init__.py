@@ -1,8 +1,9 @@
 """Stage II: from Gaussians to strands (paper section 3.2): filtering, needle splitting and
-opacity-weighted mean-shift (II.1), with directions re-triangulated from the orientation maps
-when they are given (II.0, strandcap's addition for coarse pixel footprints), crossing-aware
-Euler tracing (II.2), TipLink stitching (II.3: EnclosedPrune, TipLink, OverlapMerge) and, at
-coarse pixel footprints, smoothing along the strands (II.4, strandcap's addition)."""
+opacity-weighted mean-shift (II.1; beards first re-aim their single-point needles), with
+directions re-triangulated from the orientation maps when they are given (II.0, strandcap's
+addition for coarse pixel footprints), crossing-aware Euler tracing (II.2), TipLink stitching
+(II.3: EnclosedPrune, TipLink, OverlapMerge) and, at coarse pixel footprints, smoothing along
+the strands (II.4, strandcap's addition)."""
 
 from strandcap.stages.tracing.euler import TRACE_PRESETS, TraceConfig, trace
 from strandcap.stages.tracing.filtering import (
@@ -13,6 +14,8 @@ from strandcap.stages.tracing.filtering import (
     effective_rank,
     filter_mask,
     mean_shift,
+    reaim_single_points,
+    reaim_single_points_reference,
     split_needles,
 )
 from strandcap.stages.tracing.pipeline import (
@@ -62,6 +65,8 @@ __all__ = [
     "overlap_merge",
     "filter_mask",
     "mean_shift",
+    "reaim_single_points",
+    "reaim_single_points_reference",
     "split_needles",
     "stitch",
     "SmoothConfig",

@@ -62,6 +62,21 @@ class MeanShiftConfig:
         opacity_exponent: lambda in alpha^lambda (the paper gives none; 2 chosen).
         iterations: mean-shift iterations.
         opacity_weighting: the paper's opacity term; False is the ablation (lambda = 0).
+        reaim_radius_mm: before mean-shift, a needle shorter than the split spacing (one split
+            point) takes its direction from the longer needles' points within this radius
+            (:func:`reaim_single_points`; strandcap's, 0: off). The paper names "a weak
+            principal axis" as a cause of unreliable directions. On real stage I output
+            the shortest needles' axes err most (beard demo, by length quintile: median 22.6,
+            13.5, 6.0, 3.4, 2.3 deg), and on beards they are the opaque ones, so opacity
+            weighting favours them (benchmarks/HISTORY.md, forty-fourth session). The beard
+            preset uses 0.15 mm. On the three 512-px beard demos F1 / SC at 0.5 mm / 20 deg
+            rose 0.9841 / 0.9385 -> 0.9875 / 0.9454 and the GT length traced twice fell 8.2%
+            -> 6.0%; on a 384-px demo it was not chosen on, 0.971 / 0.906 -> 0.976 / 0.908, with
+            831 -> 769 strands for 613 hairs. On the brow and lash demos it cost SC 0.004-0.006
+            at the finest threshold, so they keep 0. The stage-I-like generators make no
+            needle that short, so their figures stand.
+        reaim_neighbours: at most this many nearest longer-needle points vote (each weighted
+            by its needle's span).
     """
 
     sigma_p_mm: float = 0.1
@@ -70,6 +85,8 @@ class MeanShiftConfig:
     opacity_exponent: float = 2.0
     iterations: int = 3
     opacity_weighting: bool = True
+    reaim_radius_mm: float = 0.0
+    reaim_neighbours: int = 16
 
 
 #: Region presets. Measured on the synthetic grooms (bench_tracing): sigma_p 0.1 mm pulls
@@ -85,7 +102,7 @@ class MeanShiftConfig:
 MEAN_SHIFT_PRESETS = {
     "eyebrow": MeanShiftConfig(sigma_p_mm=0.02, sigma_d_deg=8.0),
     "eyelash": MeanShiftConfig(sigma_p_mm=0.03),
-    "beard": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
+    "beard": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0, reaim_radius_mm=0.15),
     "mustache": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
     "stubble": MeanShiftConfig(sigma_p_mm=0.05, sigma_d_deg=8.0),
 }
@@ -173,6 +190,63 @@ def split_needles(g: GaussianSet, cfg: FilterConfig, axes: np.ndarray | None = N
     offset = (j - 0.5 * (n[parent] - 1)) * cfg.split_spacing_mm
     pts = g.means[parent].astype(np.float64) + offset[:, None] * axes[parent]
     return OrientedPoints(pts, axes[parent], g.opacities[parent].astype(np.float64), parent)
+
+
+def reaim_single_points(
+    op: OrientedPoints, single: np.ndarray, weight: np.ndarray, radius_mm: float, neighbours: int
+) -> tuple[OrientedPoints, int]:
+    """New directions for the points of single-point needles: ``(points, how many changed)``.
+
+    Each point with ``single`` set takes the principal eigenvector of the weighted structure
+    tensor sum w_k d_k d_k^T of the up to ``neighbours`` nearest points without it within
+    ``radius_mm``, signed to agree with its own direction; a point with none keeps its own.
+
+    Args:
+        op: the split points (M points).
+        single: ``(M,)`` bool, the points whose needle gave only this one point.
+        weight: ``(M,)`` each point's vote, >= 0 (its needle's span, mm).
+        radius_mm: how far a voter may lie.
+        neighbours: at most this many voters per point.
+    """
+    from scipy.spatial import cKDTree
+
+    todo = np.flatnonzero(single)
+    voters = np.flatnonzero(~single)
+    if not len(todo) or not len(voters) or radius_mm <= 0:
+        return op, 0
+    k = int(min(neighbours, len(voters)))
+    dist, idx = cKDTree(op.points[voters]).query(
+        op.points[todo], k=k, distance_upper_bound=radius_mm, workers=-1
+    )
+    dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
+    found = np.isfinite(dist)
+    rows = voters[np.where(found, idx, 0)]  # (S, k)
+    w = np.where(found, weight[rows], 0.0)
+    d = op.dirs[rows]
+    tensor = np.einsum("sk,ski,skj->sij", w, d, d)
+    has = w.sum(1) > 0
+    new = np.linalg.eigh(tensor[has])[1][:, :, -1]
+    own = op.dirs[todo[has]]
+    new *= np.where(np.einsum("sd,sd->s", new, own) < 0, -1.0, 1.0)[:, None]
+    dirs = op.dirs.copy()
+    dirs[todo[has]] = new
+    return OrientedPoints(op.points, dirs, op.opacity, op.parent), int(has.sum())
+
+
+def reaim_single_points_reference(op, single, weight, radius_mm, neighbours) -> np.ndarray:
+    """Plain per-point version of :func:`reaim_single_points`: the new ``(M, 3)`` directions."""
+    dirs = op.dirs.copy()
+    voters = np.flatnonzero(~single)
+    for i in np.flatnonzero(single):
+        dist = np.linalg.norm(op.points[voters] - op.points[i], axis=1)
+        near = voters[np.argsort(dist, kind="stable")[:neighbours]]
+        near = near[np.linalg.norm(op.points[near] - op.points[i], axis=1) <= radius_mm]
+        if not len(near) or weight[near].sum() <= 0:
+            continue
+        tensor = sum(weight[j] * np.outer(op.dirs[j], op.dirs[j]) for j in near)
+        v = np.linalg.eigh(tensor)[1][:, -1]
+        dirs[i] = -v if v @ op.dirs[i] < 0 else v
+    return dirs
 
 
 #: Samples of the angular kernel over |cos theta| in [0, 1] at sigma_d = 30 deg (more at smaller

@@ -29,6 +29,8 @@ from strandcap.stages.tracing.filtering import (
     filter_mask,
     filter_tests,
     mean_shift,
+    needle_span_mm,
+    reaim_single_points,
     split_counts,
     split_needles,
 )
@@ -403,13 +405,26 @@ def _trace_kept(kept: GaussianSet, axes, cfg: TracingConfig, done=None, on_progr
     ``on_progress(name, text)`` when given."""
     report = done or (lambda name, summary: None)
     tell = on_progress or (lambda name, text: None)
-    n_points = int(split_counts(kept, cfg.filter).sum())
+    counts = split_counts(kept, cfg.filter)
+    n_points = int(counts.sum())
     check_memory(
         trace_peak_bytes(n_points), f"stages II+III on {len(kept)} Gaussians ({n_points} split points)"
     )
     pts = split_needles(kept, cfg.filter, axes)
-    report("split", f"{len(pts)} points")
-    pts = mean_shift(pts, cfg.mean_shift_config(), lambda text: tell("mean-shift", text))
+    ms = cfg.mean_shift_config()
+    reaimed = ""
+    if ms.reaim_radius_mm > 0 and (counts == 1).any():
+        # per-point arrays as arguments only, so that none outlives the call into mean-shift
+        pts, n = reaim_single_points(
+            pts,
+            (counts == 1)[pts.parent],
+            needle_span_mm(kept, cfg.filter)[pts.parent],
+            ms.reaim_radius_mm,
+            ms.reaim_neighbours,
+        )
+        reaimed = f"; {n} single-point needles re-aimed"
+    report("split", f"{len(pts)} points{reaimed}")
+    pts = mean_shift(pts, ms, lambda text: tell("mean-shift", text))
     report("mean-shift", f"{len(pts)} points consolidated")
     s = trace(pts, cfg.trace_config())
     report("trace", f"{s.n_strands} strands")
