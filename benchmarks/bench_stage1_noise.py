@@ -30,6 +30,7 @@ from common import report  # noqa: E402
 from strandcap.geometry import MeshQuery  # noqa: E402
 from strandcap.io import CaptureOptions, load_capture, read_gaussians, read_strands  # noqa: E402
 from strandcap.stages.tracing import FilterConfig, filter_mask  # noqa: E402
+from strandcap.stages.tracing.filtering import needle_span_mm  # noqa: E402
 from strandcap.synth.gaussians import StageILikeConfig, gaussians_from_strands  # noqa: E402
 
 BANDS = (0.05, 0.2, 0.4, 0.7, 0.9, 1.01)
@@ -46,9 +47,9 @@ def axis_errors(g, gt) -> tuple[np.ndarray, np.ndarray]:
     return dist, np.degrees(np.arccos(np.clip(cos, 0, 1)))
 
 
-def quality_by_opacity(g, gt) -> list[dict]:
-    """Per opacity band: count, share near a GT hair, median / p90 axis error (deg) of those."""
-    dist, err = axis_errors(g, gt)
+def quality_by_opacity(g, dist: np.ndarray, err: np.ndarray) -> list[dict]:
+    """Per opacity band: count, share near a GT hair, median / p90 axis error (deg) of those
+    (``dist``, ``err``: :func:`axis_errors` of ``g``)."""
     op = g.opacities
     rows = []
     for lo, hi in zip(BANDS[:-1], BANDS[1:], strict=True):
@@ -67,10 +68,11 @@ def quality_by_opacity(g, gt) -> list[dict]:
     return rows
 
 
-def shape_measures(g) -> dict[str, np.ndarray]:
-    """``(N,)`` axis ratio (largest / middle scale) and length (2 x largest scale, mm)."""
+def shape_measures(g, fcfg: FilterConfig) -> dict[str, np.ndarray]:
+    """``(N,)`` axis ratio (largest / middle scale) and length (the span splitting spreads a
+    needle's points over, mm: 2 x its largest scale at the default extent)."""
     s = np.sort(np.exp(g.log_scales.astype(np.float64)), axis=1)[:, ::-1]
-    return {"axis ratio": s[:, 0] / s[:, 1], "length mm": 2.0 * s[:, 0]}
+    return {"axis ratio": s[:, 0] / s[:, 1], "length mm": needle_span_mm(g, fcfg)}
 
 
 def quality_by_quintile(values: np.ndarray, dist: np.ndarray, err: np.ndarray) -> list[dict]:
@@ -106,10 +108,10 @@ def main() -> None:
     rows, tables = [], {}
     for name, g in (("stage I", real), ("generator", gen)):
         g = g.subset(filter_mask(g, fcfg, q))
-        t = quality_by_opacity(g, gt)
-        tables[name] = t
         dist, err = axis_errors(g, gt)
-        for measure, values in shape_measures(g).items():
+        t = quality_by_opacity(g, dist, err)
+        tables[name] = t
+        for measure, values in shape_measures(g, fcfg).items():
             qt = quality_by_quintile(values, dist, err)
             tables[f"{name}, {measure}"] = qt
             rows.extend(
